@@ -1,0 +1,286 @@
+"""The public Python API: shade an array or a raster file.
+
+Data flows one way: read (``io``) -> plan (``grid``, ``tiling``) -> shade
+(``shader`` over ``kernels``, run by ``engine``) -> write (``io``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import io as rio_io
+from .engine import default_workers, run_tiles
+from .errors import DemshadeWarning, InputError
+from .grid import CellSizes, cell_sizes
+from .shader import METHODS, ShadowModel
+from .sun import Sun
+from .tiling import core_windows, plan_tiles
+
+DEFAULT_TILE = 512
+
+#: Quality presets: method, step (cells) and ray handling. ``rays=None`` in a
+#: preset means "the rays the caller asked for".
+QUALITY = {
+    "draft": {"method": "sweep", "step": None},
+    "default": {"method": "sweep", "step": None},
+    "exact": {"method": "march", "step": 0.1},
+}
+#: Default march step in grid units (see README: step convergence).
+DEFAULT_STEP = 0.25
+
+
+@dataclass
+class Options:
+    """Resolved shading options (what actually runs)."""
+
+    sun: Sun
+    method: str
+    rays: int | None
+    step: float
+    maxsearch: float
+    zscale: float
+    tile_size: int
+    workers: int
+
+    def describe(self) -> dict:
+        return {"azimuth": self.sun.azimuth, "altitude": self.sun.altitude,
+                "sun_diameter": self.sun.sun_diameter, "method": self.method,
+                "rays": self.rays if self.rays is not None else "analytic",
+                "step": self.step, "maxsearch": None if math.isinf(self.maxsearch) else
+                self.maxsearch, "zscale": self.zscale}
+
+
+@dataclass
+class RunReport:
+    """What a run did: options, tiles, halos, timings (for ``-v`` and ``--json``)."""
+
+    options: dict
+    shape: tuple
+    cells: str
+    tiles: int
+    halo_max: tuple
+    reach_m: float | None
+    seconds: float = 0.0
+    output: str | None = None
+    notes: list = field(default_factory=list)
+
+
+def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10,
+                    maxsearch=None, step=None, method=None, quality="default", zscale=1.0,
+                    tile_size=None, workers=None) -> Options:
+    """Validate user-facing parameters and fill in preset defaults."""
+    sun = Sun(azimuth, altitude, sun_diameter)
+    if quality not in QUALITY:
+        raise InputError(f"unknown quality {quality!r}; choose one of {', '.join(QUALITY)}")
+    preset = QUALITY[quality]
+    if maxsearch is not None:
+        if not (isinstance(maxsearch, (int, float, np.integer, np.floating)) and maxsearch > 0):
+            raise InputError(f"maxsearch must be a positive number of cells, got {maxsearch}")
+    ms = math.inf if maxsearch is None else float(maxsearch)
+    if method is None:
+        method = preset["method"]
+        if method == "sweep" and math.isfinite(ms):
+            method = "march"  # the sweep cannot stop early
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if step is None:
+        step = preset["step"] or DEFAULT_STEP
+    if rays is not None and (isinstance(rays, bool) or not isinstance(rays, (int, np.integer))
+                             or rays < 1):
+        raise InputError(f"rays must be a whole number >= 1, got {rays!r}")
+    if not (isinstance(zscale, (int, float, np.floating)) and math.isfinite(zscale)
+            and zscale > 0):
+        raise InputError(f"zscale must be a positive number (metres per elevation unit), "
+                         f"got {zscale}")
+    tile_size = tile_size or DEFAULT_TILE
+    if tile_size < 1:
+        raise InputError(f"tile size must be at least 1 cell, got {tile_size}")
+    workers = workers or default_workers()
+    if workers < 1:
+        raise InputError(f"workers must be at least 1, got {workers}")
+    return Options(sun, method, None if rays is None else int(rays), float(step), ms,
+                   float(zscale), int(tile_size), int(workers))
+
+
+def _cellsizes_from_arg(cellsize, rows) -> CellSizes:
+    if isinstance(cellsize, CellSizes):
+        return cellsize
+    try:
+        dx, dy = cellsize
+    except (TypeError, ValueError):
+        raise InputError("cellsize must be (dx, dy) in metres") from None
+    dx = np.broadcast_to(np.asarray(dx, dtype=np.float64), (rows,)).copy()
+    dy = np.broadcast_to(np.asarray(dy, dtype=np.float64), (rows,)).copy()
+    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(dy)) and np.all(dx > 0)
+            and np.all(dy > 0)):
+        raise InputError("cell sizes must be positive, finite metres")
+    return CellSizes(dx, dy, "given", "given by the caller")
+
+
+def _plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
+    model = ShadowModel(opts.sun, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
+                        rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch)
+    tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
+                       cells.dx, cells.dy, opts.maxsearch)
+    return model, tiles
+
+
+def _reach(zmax, minima, tan_low):
+    finite = [m for m in minima if np.isfinite(m)]
+    if not finite or tan_low == math.inf:
+        return None
+    relief = zmax - min(finite)
+    return math.inf if tan_low == 0 and relief > 0 else (relief / tan_low if tan_low else 0.0)
+
+
+def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_diameter=0.533,
+          rays=10, maxsearch=None, step=None, method=None, quality="default", nodata=None,
+          zscale=1.0, tile_size=None, workers=None, progress=None) -> np.ndarray:
+    """Soft cast shadows of a sun over a height field.
+
+    Parameters
+    ----------
+    elevation : 2-D array
+        Heights; row 0 = north, columns grow eastward. Any real dtype.
+    cellsize : (dx, dy)
+        Ground cell sizes in metres, east-west and north-south; each a number
+        or an array with one value per row (geographic grids).
+    azimuth : float
+        Sun azimuth, degrees clockwise from north (315 = NW light).
+    altitude : float
+        Sun altitude above the horizon, degrees (-90..90; at or below
+        ``-sun_diameter / 2`` the result is 0 everywhere).
+    sun_diameter : float
+        Angular diameter of the sun's disc, degrees (0 = point light).
+    rays : int or None
+        Shadow rays across the disc (intensity levels ``0, 1/rays, ..., 1``);
+        ``None`` = the analytic fraction of the disc above the horizon.
+    maxsearch : float or None
+        Longest shadow ray in cells; ``None`` = unlimited (raster edge).
+    step : float or None
+        March step in cells for the ``reference`` and ``march`` methods.
+    method : {"reference", "march", "sweep"} or None
+        Kernel; ``None`` = from ``quality``.
+    quality : {"draft", "default", "exact"}
+        Preset for method and step.
+    nodata : float or None
+        Elevation value meaning "no data" (NaN is always nodata).
+    zscale : float
+        Metres per elevation unit (0.3048 for feet).
+    tile_size, workers : int or None
+        Tile edge in cells and worker threads (default: all cores).
+    progress : callable(done, total) or None
+        Called after each tile.
+
+    Returns
+    -------
+    float32 array of ``elevation``'s shape: 1.0 = full sun, 0.0 = full
+    shadow, NaN where the elevation is nodata.
+
+    Examples
+    --------
+    >>> import numpy as np, demshade
+    >>> z = np.zeros((5, 5)); z[2, 2] = 10.0          # a 10 m tower on a plain
+    >>> s = demshade.shade(z, cellsize=(5.0, 5.0), azimuth=270, altitude=45, rays=1)
+    >>> s[2].tolist()                                   # its shadow runs 10 m east
+    [1.0, 1.0, 1.0, 0.0, 0.0]
+    """
+    z = np.asarray(elevation)
+    if z.ndim != 2:
+        raise InputError(f"elevation must be a 2-D array, got {z.ndim} dimensions")
+    if z.size == 0:
+        raise InputError("elevation is empty")
+    opts = resolve_options(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
+                           rays=rays, maxsearch=maxsearch, step=step, method=method,
+                           quality=quality, zscale=zscale, tile_size=tile_size, workers=workers)
+    cells = _cellsizes_from_arg(cellsize, z.shape[0])
+    zm = z.astype(np.float64) * opts.zscale
+    zm[~np.isfinite(zm)] = np.nan
+    if nodata is not None and not math.isnan(nodata):
+        zm[z == nodata] = np.nan
+    if np.all(np.isnan(zm)):
+        return np.full(z.shape, np.nan, dtype=np.float32)
+    zmax = float(np.nanmax(zm))
+    minima = [_nanmin(zm[r0:r1, c0:c1]) for r0, r1, c0, c1 in core_windows(z.shape,
+                                                                          opts.tile_size)]
+    model, tiles = _plan(z.shape, cells, opts, zmax, minima)
+    out = np.empty(z.shape, dtype=np.float32)
+
+    def read(tile):
+        r0, r1, c0, c1 = tile.read
+        return zm[r0:r1, c0:c1]
+
+    def write(tile, data):
+        r0, r1, c0, c1 = tile.core
+        out[r0:r1, c0:c1] = data
+
+    run_tiles(tiles, read, model.shade_tile, write, opts.workers, progress)
+    return out
+
+
+def _nanmin(a):
+    if a.size == 0 or np.all(np.isnan(a)):
+        return math.nan
+    return float(np.nanmin(a))
+
+
+def shade_file(src: str, dst: str, *, band: int = 1, dtype: str = "float32",
+               creation_options: dict | None = None, overwrite: bool = False, progress=None,
+               on_plan=None, **kwargs) -> RunReport:
+    """Shade the DEM ``src`` into a georeferenced GeoTIFF ``dst``.
+
+    ``kwargs`` are the shading parameters of :func:`shade` (``azimuth``,
+    ``altitude``, ``sun_diameter``, ``rays``, ``maxsearch``, ``step``,
+    ``method``, ``quality``, ``zscale``, ``tile_size``, ``workers``). Cell
+    sizes come from the CRS (see :func:`demshade.grid.cell_sizes`). The output
+    has the input's CRS, transform, size and nodata (see
+    :func:`demshade.io.output_nodata`); ``dtype="uint8"`` writes 0..254 with
+    255 = nodata. ``on_plan(report)`` is called once the tiles are planned.
+    """
+    if dtype not in rio_io.DTYPES:
+        raise InputError(f"dtype must be one of {', '.join(rio_io.DTYPES)}, got {dtype!r}")
+    opts = resolve_options(**kwargs)
+    rio_io.check_output_path(dst, src, overwrite)
+    t0 = time.perf_counter()
+    with rio_io.open_dem(src, band) as dem:
+        grid = dem.grid
+        cells = cell_sizes(grid)
+        zmax = -math.inf
+        minima = []
+        has_nan = False
+        for win in core_windows(grid.shape, opts.tile_size):
+            a = dem.read(win, opts.zscale)
+            m = _nanmin(a)
+            minima.append(m)
+            if np.isfinite(m):
+                zmax = max(zmax, float(np.nanmax(a)))
+            has_nan = has_nan or bool(np.isnan(a).any())
+        if not np.isfinite(zmax):
+            raise InputError(f"{src}: every cell is nodata; nothing to shade")
+        nodata, note = rio_io.output_nodata(dtype, grid.nodata, has_nan)
+        if note:
+            warnings.warn(note, DemshadeWarning, stacklevel=2)
+        model, tiles = _plan(grid.shape, cells, opts, zmax, minima)
+        halo_max = tuple(max(t.halo[k] for t in tiles) for k in range(4))
+        report = RunReport(opts.describe(), grid.shape, cells.note, len(tiles), halo_max,
+                           _reach(zmax, minima, model.tan_low), output=dst)
+        if on_plan:
+            on_plan(report)
+        profile = rio_io.output_profile(grid, dtype, nodata, creation_options)
+        with rio_io.AtomicRaster(dst, profile) as sink:
+            def write(tile, data):
+                if dtype == "uint8":
+                    data = rio_io.to_uint8(data)
+                elif nodata is not None and not math.isnan(nodata):
+                    data = np.where(np.isnan(data), np.float32(nodata), data)
+                sink.write(tile.core, data)
+
+            run_tiles(tiles, lambda t: dem.read(t.read, opts.zscale), model.shade_tile, write,
+                      opts.workers, progress)
+    report.seconds = time.perf_counter() - t0
+    return report

@@ -1,0 +1,68 @@
+"""Run a per-tile function over a tile plan in a thread pool.
+
+The kernels release the GIL (``nogil=True``), so plain threads shade tiles
+in parallel with no copies between processes. Reading and writing go through
+callbacks guarded by one lock (GDAL datasets are not thread-safe); progress
+is reported through a callback, never printed here.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+from typing import Callable, Sequence
+
+from .tiling import Tile
+
+
+def default_workers() -> int:
+    """All cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_tiles(tiles: Sequence[Tile], read: Callable, compute: Callable, write: Callable,
+              workers: int | None = None, progress: Callable[[int, int], None] | None = None):
+    """For each tile: ``write(tile, compute(read(tile), tile))``.
+
+    ``read`` and ``write`` are called under one lock; ``compute`` runs
+    unlocked in up to ``workers`` threads. The first exception raised by any
+    tile cancels the tiles not yet started and is re-raised here;
+    ``KeyboardInterrupt`` does the same.
+    """
+    workers = workers or default_workers()
+    lock = threading.Lock()
+    total = len(tiles)
+    done = 0
+
+    def one(tile):
+        with lock:
+            data = read(tile)
+        result = compute(data, tile)
+        with lock:
+            write(tile, result)
+
+    if workers == 1 or total <= 1:
+        for tile in tiles:
+            one(tile)
+            done += 1
+            if progress:
+                progress(done, total)
+        return
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="demshade")
+    try:
+        pending = {pool.submit(one, t) for t in tiles}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_EXCEPTION, timeout=0.2)
+            for f in finished:
+                f.result()  # re-raises a tile's exception
+                done += 1
+                if progress:
+                    progress(done, total)
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)

@@ -1,0 +1,132 @@
+"""The georeferenced grid and its cell sizes in ground metres.
+
+A :class:`Grid` is the value object every step passes along: transform,
+CRS, shape and nodata. :func:`cell_sizes` turns it into per-row ground cell
+sizes (metres), the only geometry the kernels need:
+
+* projected CRS: the transform's pixel size times the CRS's linear unit
+  (``US survey foot`` = 1200/3937 m, ...), constant over rows;
+* geographic CRS: metres per degree from the CRS's ellipsoid at each row's
+  latitude, separately for x (prime-vertical radius ``N cos(lat)``) and y
+  (meridional radius ``M``);
+* no CRS: 1 unit per cell (with a warning).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from affine import Affine
+
+from .errors import DemshadeWarning, InputError
+
+WGS84 = (6378137.0, 298.257223563)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Georeferencing of a raster: ``transform`` (affine), ``crs`` (rasterio
+    CRS or None), ``shape`` (rows, cols) and ``nodata`` (or None)."""
+
+    transform: Affine
+    crs: object
+    shape: tuple[int, int]
+    nodata: float | None = None
+
+    def is_congruent_with(self, other: "Grid") -> bool:
+        """True when both grids have the same CRS, transform and shape."""
+        return (self.shape == other.shape and self.transform.almost_equals(other.transform)
+                and self.crs == other.crs)
+
+
+@dataclass(frozen=True)
+class CellSizes:
+    """Ground cell sizes: ``dx`` and ``dy`` in metres per row, and how they were found."""
+
+    dx: np.ndarray
+    dy: np.ndarray
+    kind: str  # "projected", "geographic" or "none"
+    note: str
+
+    @property
+    def uniform(self) -> bool:
+        return bool(np.all(self.dx == self.dx[0]) and np.all(self.dy == self.dy[0]))
+
+
+def ellipsoid_of(crs) -> tuple[float, float]:
+    """Semi-major axis (m) and inverse flattening of a CRS's ellipsoid.
+
+    Read from the WKT (``SPHEROID[...]`` or ``ELLIPSOID[...]``); falls back to
+    WGS 84 with a warning when the WKT names none.
+    """
+    wkt = crs.to_wkt()
+    m = re.search(r'(?:SPHEROID|ELLIPSOID)\["[^"]*",\s*([0-9.eE+-]+),\s*([0-9.eE+-]+)', wkt)
+    if not m:
+        warnings.warn("the CRS names no ellipsoid; using WGS 84", DemshadeWarning, stacklevel=2)
+        return WGS84
+    a, invf = float(m.group(1)), float(m.group(2))
+    return a, invf
+
+
+def metres_per_degree(lat_deg: np.ndarray, a: float, invf: float):
+    """Metres per degree of longitude and of latitude at latitudes ``lat_deg``.
+
+    ``(N(lat) cos(lat), M(lat)) * pi / 180`` with ``N`` the prime-vertical and
+    ``M`` the meridional radius of curvature of the ellipsoid ``(a, 1/invf)``;
+    ``invf == 0`` is a sphere.
+    """
+    f = 0.0 if invf == 0 else 1.0 / invf
+    e2 = f * (2.0 - f)
+    phi = np.radians(lat_deg)
+    sin2 = np.sin(phi) ** 2
+    w = np.sqrt(1.0 - e2 * sin2)
+    n = a / w
+    m = a * (1.0 - e2) / w**3
+    k = math.pi / 180.0
+    return n * np.cos(phi) * k, m * k
+
+
+def cell_sizes(grid: Grid, *, min_cell: float = 1e-3) -> CellSizes:
+    """Per-row ground cell sizes in metres for ``grid`` (see module docstring).
+
+    Raises :class:`InputError` for rotated or sheared transforms. Near the
+    poles the east-west size is floored at ``min_cell`` metres, with a warning.
+    """
+    t = grid.transform
+    rows = grid.shape[0]
+    if t.b != 0 or t.d != 0:
+        raise InputError("the raster's transform is rotated or sheared; warp it to a north-up "
+                         "grid first (e.g. gdalwarp)")
+    if t.a == 0 or t.e == 0:
+        raise InputError("the raster's transform has a zero pixel size; fix its georeferencing")
+    crs = grid.crs
+    if crs is None or not crs:
+        warnings.warn("the DEM has no CRS: cells are taken as 1 x 1 elevation units; "
+                      "set a CRS (gdal_edit.py -a_srs) for true shadow lengths",
+                      DemshadeWarning, stacklevel=2)
+        return CellSizes(np.full(rows, abs(t.a)), np.full(rows, abs(t.e)), "none",
+                         "no CRS: pixel size in elevation units")
+    if crs.is_geographic:
+        a, invf = ellipsoid_of(crs)
+        lat = t.f + t.e * (np.arange(rows) + 0.5)
+        if np.any(np.abs(lat) > 90.0 + 1e-9):
+            raise InputError("the raster's rows reach latitudes beyond +-90 degrees; "
+                             "check its transform")
+        lat = np.clip(lat, -90.0, 90.0)
+        mx, my = metres_per_degree(lat, a, invf)
+        dx = mx * abs(t.a)
+        dy = my * abs(t.e)
+        if np.any(dx < min_cell) or np.any(np.abs(lat) > 89.0):
+            warnings.warn("the DEM reaches within 1 degree of a pole, where east-west cells "
+                          "shrink to nothing; results there are approximate (reproject to a "
+                          "polar projection for accuracy)", DemshadeWarning, stacklevel=2)
+            dx = np.maximum(dx, min_cell)
+        return CellSizes(dx, dy, "geographic",
+                         f"metres per degree of ellipsoid a={a:.1f} 1/f={invf:.6f}, per row")
+    name, factor = crs.linear_units_factor
+    return CellSizes(np.full(rows, abs(t.a) * factor), np.full(rows, abs(t.e) * factor),
+                     "projected", f"{abs(t.a):g} x {abs(t.e):g} {name} (x {factor:g} m)")

@@ -1,0 +1,202 @@
+"""Raster input and output: the only module that opens files.
+
+Reading gives float64 elevations in metres with NaN for nodata (declared
+nodata, NaN and +-inf alike). Writing goes to a temporary file beside the
+target that is renamed over it only when every window has been written, so a
+failure never leaves a partial output.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+
+import numpy as np
+import rasterio
+from rasterio.errors import RasterioError
+from rasterio.windows import Window
+
+from .errors import InputError, OutputError
+from .grid import Grid
+
+DEFAULT_CREATION = {"tiled": "YES", "blockxsize": "256", "blockysize": "256",
+                    "compress": "DEFLATE", "bigtiff": "IF_SAFER"}
+DTYPES = ("float32", "uint8")
+UINT8_NODATA = 255
+
+
+@dataclass
+class Dem:
+    """An open DEM band: the dataset, band index and georeferencing."""
+
+    dataset: object
+    band: int
+    grid: Grid
+
+    def read(self, window, zscale: float = 1.0) -> np.ndarray:
+        """Elevations (metres: values x ``zscale``) of a window ``(r0, r1, c0, c1)``."""
+        r0, r1, c0, c1 = window
+        w = Window(c0, r0, c1 - c0, r1 - r0)
+        a = self.dataset.read(self.band, window=w, out_dtype="float64")
+        nd = self.grid.nodata
+        bad = ~np.isfinite(a)
+        if nd is not None and not math.isnan(nd):
+            bad |= a == nd
+        if zscale != 1.0:
+            a *= zscale
+        a[bad] = np.nan
+        return a
+
+
+@contextlib.contextmanager
+def open_dem(path: str, band: int = 1):
+    """Open ``path`` and check ``band``; raises :class:`InputError` on bad input."""
+    if path != "-" and not path.startswith("/vsi") and not os.path.exists(path):
+        raise InputError(f"{path}: no such file; check the path")
+    if os.path.isdir(path):
+        raise InputError(f"{path}: is a directory, not a raster; give a DEM file")
+    try:
+        ds = rasterio.open(path)
+    except RasterioError as e:
+        raise InputError(f"{path}: not a readable raster ({_first_line(e)}); "
+                         "give a GeoTIFF or another GDAL-readable DEM") from None
+    try:
+        if not 1 <= band <= ds.count:
+            raise InputError(f"{path}: band {band} does not exist (the raster has {ds.count} "
+                             f"band{'s' if ds.count != 1 else ''}); choose --band 1..{ds.count}")
+        if ds.height < 1 or ds.width < 1:
+            raise InputError(f"{path}: the raster is empty")
+        nd = ds.nodatavals[band - 1]
+        yield Dem(ds, band, Grid(ds.transform, ds.crs, (ds.height, ds.width), nd))
+    finally:
+        ds.close()
+
+
+def _first_line(e) -> str:
+    text = str(e).strip().splitlines()
+    return text[0] if text else type(e).__name__
+
+
+def output_nodata(dtype: str, input_nodata, has_nan: bool):
+    """The nodata value written to the output, and a note if it had to change.
+
+    uint8 output always uses 255. float32 output keeps the input's nodata
+    value unless it falls in the 0..1 intensity range (then NaN); with no
+    declared nodata but NaN cells, NaN.
+    """
+    if dtype == "uint8":
+        return UINT8_NODATA, None
+    if input_nodata is None:
+        return (float("nan"), None) if has_nan else (None, None)
+    if not math.isnan(input_nodata) and 0.0 <= input_nodata <= 1.0:
+        return float("nan"), (f"the input nodata {input_nodata:g} is a valid intensity; "
+                              "the output uses NaN as nodata")
+    return float(np.float32(input_nodata)), None
+
+
+def parse_creation_options(items) -> dict:
+    """``["KEY=VAL", ...]`` to a dict with upper-case keys."""
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            raise InputError(f"creation option {item!r} is not KEY=VALUE (e.g. --co COMPRESS=LZW)")
+        k, v = item.split("=", 1)
+        out[k.strip().lower()] = v.strip()
+    return out
+
+
+def output_profile(grid: Grid, dtype: str, nodata, creation: dict | None = None) -> dict:
+    """A GeoTIFF profile on ``grid`` with demshade's defaults, then ``creation``."""
+    prof = {"driver": "GTiff", "width": grid.shape[1], "height": grid.shape[0], "count": 1,
+            "dtype": dtype, "crs": grid.crs, "transform": grid.transform, "nodata": nodata}
+    prof.update(DEFAULT_CREATION)
+    prof["predictor"] = "3" if dtype == "float32" else "2"
+    if grid.shape[1] < 256 or grid.shape[0] < 256:
+        # GDAL wants tiles no bigger than needed and a multiple of 16
+        prof["blockxsize"] = str(max(16, min(256, 16 * math.ceil(grid.shape[1] / 16))))
+        prof["blockysize"] = str(max(16, min(256, 16 * math.ceil(grid.shape[0] / 16))))
+    prof.update(creation or {})
+    return prof
+
+
+def check_output_path(dst: str, src: str | None, overwrite: bool):
+    """Refuse to clobber: existing output without ``overwrite``, or the input itself."""
+    if dst == "-":
+        return
+    if src and src != "-" and os.path.exists(src) and os.path.exists(dst) \
+            and os.path.samefile(src, dst):
+        raise OutputError(f"{dst}: the output is the input; choose another output path")
+    if os.path.isdir(dst):
+        raise OutputError(f"{dst}: is a directory; give an output file name")
+    if os.path.exists(dst) and not overwrite:
+        raise OutputError(f"{dst}: already exists; use --overwrite to replace it")
+    parent = os.path.dirname(os.path.abspath(dst))
+    if not os.path.isdir(parent):
+        raise OutputError(f"{dst}: the directory {parent} does not exist; create it first")
+    if not os.access(parent, os.W_OK):
+        raise OutputError(f"{dst}: cannot write in {parent}; choose a writable location")
+
+
+class AtomicRaster:
+    """A raster written to a hidden temporary file and renamed on success.
+
+    Use as a context manager; :meth:`write` writes one window ``(r0, r1, c0,
+    c1)``. On any exception the temporary file is removed and the target is
+    left as it was.
+    """
+
+    def __init__(self, dst: str, profile: dict):
+        self.dst = dst
+        self.profile = profile
+        self.tmp = None
+        self.ds = None
+
+    def __enter__(self):
+        parent = os.path.dirname(os.path.abspath(self.dst))
+        fd, self.tmp = tempfile.mkstemp(prefix="." + os.path.basename(self.dst) + ".",
+                                        suffix=".part", dir=parent)
+        os.close(fd)
+        try:
+            self.ds = rasterio.open(self.tmp, "w", **self.profile)
+        except (RasterioError, ValueError, TypeError) as e:
+            self._discard()
+            raise OutputError(f"{self.dst}: cannot create the output ({_first_line(e)}); "
+                              "check --co options and free space") from None
+        return self
+
+    def write(self, window, data: np.ndarray):
+        r0, r1, c0, c1 = window
+        self.ds.write(data, 1, window=Window(c0, r0, c1 - c0, r1 - r0))
+
+    def _discard(self):
+        if self.ds is not None:
+            with contextlib.suppress(Exception):
+                self.ds.close()
+            self.ds = None
+        if self.tmp and os.path.exists(self.tmp):
+            os.unlink(self.tmp)
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            self._discard()
+            return False
+        try:
+            self.ds.close()
+            self.ds = None
+            os.replace(self.tmp, self.dst)
+        except (OSError, RasterioError) as e:
+            self._discard()
+            raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); "
+                              "check free space and permissions") from None
+        return False
+
+
+def to_uint8(intensity: np.ndarray) -> np.ndarray:
+    """Intensity 0..1 to 0..254 (rounded); NaN to 255."""
+    out = np.full(intensity.shape, UINT8_NODATA, dtype=np.uint8)
+    ok = ~np.isnan(intensity)
+    out[ok] = np.rint(np.clip(intensity[ok], 0.0, 1.0) * 254.0).astype(np.uint8)
+    return out

@@ -1,0 +1,215 @@
+"""Ray-march kernels over the bilinear surface (Numba, plain arrays).
+
+Both kernels walk the same path from each cell toward the sun: in steps of
+``step`` grid units along the unit grid direction ``(vr, vc)`` of the current
+row, accumulating ``mg * step`` ground metres per step. Offsets are kept
+relative to the starting cell, so the samples a cell sees do not depend on
+where its tile starts: tiled and untiled runs are bit-identical.
+
+Elevations are metres, float64, NaN = nodata. The surface between cell
+centres is bilinear over the valid corners (weights renormalised); a sample
+with no valid corner never blocks a ray. A path ends where it leaves the cell
+centres' extent, after ``maxsearch`` grid units, or once it is so high above
+the start that nothing (``zmax``, the highest elevation anywhere) can block it.
+
+``raymarch_shade`` is the oracle: one march per ray, a ray is blocked when the
+surface rises strictly above it. ``march_horizon`` marches once per cell and
+returns the tangent of the horizon angle, from which the same counted result
+(or the analytic disc fraction) follows.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True, inline="always")
+def bilinear(z, r, fr, c, fc):
+    """Bilinear height at row ``r + fr``, column ``c + fc`` (``0 <= f < 1``).
+
+    NaN corners are skipped and the remaining weights renormalised; returns
+    NaN when no valid corner carries weight.
+    """
+    rows, cols = z.shape
+    r1 = r + 1 if r + 1 < rows else r
+    c1 = c + 1 if c + 1 < cols else c
+    w00 = (1.0 - fr) * (1.0 - fc)
+    w01 = (1.0 - fr) * fc
+    w10 = fr * (1.0 - fc)
+    w11 = fr * fc
+    z00 = z[r, c]
+    z01 = z[r, c1]
+    z10 = z[r1, c]
+    z11 = z[r1, c1]
+    if z00 == z00 and z01 == z01 and z10 == z10 and z11 == z11:
+        return w00 * z00 + w01 * z01 + w10 * z10 + w11 * z11
+    acc = 0.0
+    wsum = 0.0
+    if z00 == z00:
+        acc += w00 * z00
+        wsum += w00
+    if z01 == z01:
+        acc += w01 * z01
+        wsum += w01
+    if z10 == z10:
+        acc += w10 * z10
+        wsum += w10
+    if z11 == z11:
+        acc += w11 * z11
+        wsum += w11
+    if wsum <= 0.0:
+        return math.nan
+    return acc / wsum
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _row_interp(a, r, fr):
+    r1 = r + 1 if r + 1 < a.size else r
+    return a[r] + fr * (a[r1] - a[r])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def path_step(vr, vc, mg, i, dr, step):
+    """Grid and ground increments of one step from row offset ``dr`` of row ``i``.
+
+    The direction is interpolated between the rows around ``i + dr`` (it
+    changes with latitude on geographic grids); returns ``(ddr, ddc, ds)``.
+    """
+    fi = math.floor(dr)
+    r = i + int(fi)
+    if 0 <= r < vr.size:
+        f = dr - fi
+        return (_row_interp(vr, r, f) * step, _row_interp(vc, r, f) * step,
+                _row_interp(mg, r, f) * step)
+    return vr[i] * step, vc[i] * step, mg[i] * step
+
+
+@njit(cache=True, nogil=True, inline="always")
+def path_sample(z, i, j, dr, dc):
+    """Surface height at offset ``(dr, dc)`` from cell ``(i, j)``.
+
+    Returns ``(inside, h)``: ``inside`` is False once the point leaves the
+    extent of cell centres; ``h`` is NaN where no valid corner carries weight.
+    """
+    rows, cols = z.shape
+    fr_ = math.floor(dr)
+    fc_ = math.floor(dc)
+    ri = i + int(fr_)
+    ci = j + int(fc_)
+    fr = dr - fr_
+    fc = dc - fc_
+    if ri < 0 or ci < 0 or ri >= rows or ci >= cols:
+        return False, math.nan
+    if (ri == rows - 1 and fr > 0.0) or (ci == cols - 1 and fc > 0.0):
+        return False, math.nan
+    return True, bilinear(z, ri, fr, ci, fc)
+
+
+@njit(cache=True, nogil=True)
+def raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, n_rays, step, maxsearch, zmax,
+                   r0, r1, c0, c1, out):
+    """Reference soft shadows: one march per ray, counting rays that escape.
+
+    Parameters
+    ----------
+    z : float64[rows, cols]
+        Elevations in metres (NaN = nodata), the tile plus its halo.
+    vr, vc, mg : float64[ndir, rows]
+        Per-row unit grid direction and metres per grid unit, one row of the
+        arrays per ray direction (see :func:`demshade.paths.march_directions`).
+    ray_dir : int64[k]
+        Direction index of each ray above the horizon.
+    ray_tan : float64[k]
+        ``tan(altitude)`` of each such ray.
+    n_rays : int
+        Total rays, including those at or below the horizon (never lit).
+    step : float
+        March step, grid units (cells).
+    maxsearch : float
+        Longest path, grid units (``inf`` = to the raster edge).
+    zmax : float
+        Highest elevation anywhere in the raster, metres.
+    r0, r1, c0, c1 : int
+        Window of ``z`` to shade (half-open); ``out`` has its shape.
+    out : float32[r1 - r0, c1 - c0]
+        Intensity 0..1 (fraction of rays lit); NaN where ``z`` is NaN.
+    """
+    for i in range(r0, r1):
+        for j in range(c0, c1):
+            z0 = z[i, j]
+            if z0 != z0:
+                out[i - r0, j - c0] = np.float32(np.nan)
+                continue
+            head = zmax - z0
+            lit = 0
+            for k in range(ray_tan.size):
+                d = ray_dir[k]
+                t = ray_tan[k]
+                dr = 0.0
+                dc = 0.0
+                s = 0.0
+                g = 0.0
+                blocked = False
+                while True:
+                    ddr, ddc, ds = path_step(vr[d], vc[d], mg[d], i, dr, step)
+                    dr += ddr
+                    dc += ddc
+                    s += ds
+                    g += step
+                    if g > maxsearch:
+                        break
+                    if head <= s * t:
+                        break  # the ray is above everything from here on
+                    inside, h = path_sample(z, i, j, dr, dc)
+                    if not inside:
+                        break
+                    if h == h and h - z0 > s * t:
+                        blocked = True
+                        break
+                if not blocked:
+                    lit += 1
+            out[i - r0, j - c0] = np.float32(lit / n_rays)
+
+
+@njit(cache=True, nogil=True)
+def march_horizon(z, vr, vc, mg, step, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
+    """Horizon toward the sun by one march per cell (same path as the oracle).
+
+    Writes ``out[i - r0, j - c0] = max(t_floor, max over samples of
+    (h - z0) / s)``: the tangent of the horizon elevation angle, floored at
+    ``t_floor`` (the tangent of the lowest altitude that can light a cell;
+    anything below it is irrelevant). NaN where ``z`` is NaN. ``vr, vc, mg``
+    are 1-D per-row arrays for this one azimuth. Other arguments as
+    :func:`raymarch_shade`.
+    """
+    for i in range(r0, r1):
+        for j in range(c0, c1):
+            z0 = z[i, j]
+            if z0 != z0:
+                out[i - r0, j - c0] = np.nan
+                continue
+            head = zmax - z0
+            hmax = t_floor
+            dr = 0.0
+            dc = 0.0
+            s = 0.0
+            g = 0.0
+            while True:
+                ddr, ddc, ds = path_step(vr, vc, mg, i, dr, step)
+                dr += ddr
+                dc += ddc
+                s += ds
+                g += step
+                if g > maxsearch:
+                    break
+                if head / s <= hmax:
+                    break  # nothing further can raise the horizon
+                inside, h = path_sample(z, i, j, dr, dc)
+                if not inside:
+                    break
+                if h == h:
+                    tq = (h - z0) / s
+                    if tq > hmax:
+                        hmax = tq
+            out[i - r0, j - c0] = hmax

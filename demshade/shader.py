@@ -1,0 +1,160 @@
+"""Cast-shadow models: which kernel runs on a tile, with what geometry.
+
+A :class:`ShadowModel` is built once per raster (it precomputes the per-row
+paths over the *whole* raster, so every tile slices identical numbers) and is
+then applied tile by tile with :meth:`ShadowModel.shade_tile`.
+
+Methods
+-------
+``reference``
+    One march per ray over the bilinear surface (the oracle).
+``march``
+    One march per cell along the same path; the horizon angle gives the
+    counted rays (identical to ``reference``) or the analytic disc fraction.
+``sweep``
+    The O(n) convex-hull sweep along sun-aligned lines; unlimited reach only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+from .kernels.intensity import count_lit_rays, disc_lit_fraction
+from .kernels.raymarch import march_horizon, raymarch_shade
+from .kernels.sweep import sweep_horizon
+from .paths import march_directions, plan_sweep
+from .sun import Sun
+from .tiling import Tile
+
+METHODS = ("reference", "march", "sweep")
+
+
+@dataclass
+class ShadowModel:
+    """Everything needed to shade tiles of one raster under one sun.
+
+    Parameters
+    ----------
+    sun : Sun
+    dx_row, dy_row : float64[rows]
+        Ground cell sizes, metres, of every raster row.
+    ncols : int
+        Raster columns.
+    zmax : float
+        Highest elevation in the raster, metres.
+    method : str
+        One of :data:`METHODS`.
+    rays : int or None
+        Counted rays across the disc; ``None`` = analytic disc fraction
+        (``march`` and ``sweep`` only).
+    step : float
+        March step in grid units (``reference`` and ``march``).
+    maxsearch : float
+        Longest path in grid units (``inf`` = unlimited).
+    """
+
+    sun: Sun
+    dx_row: np.ndarray
+    dy_row: np.ndarray
+    ncols: int
+    zmax: float
+    method: str = "reference"
+    rays: int | None = 10
+    step: float = 0.25
+    maxsearch: float = math.inf
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise InputError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+        if self.rays is None and self.method == "reference":
+            raise InputError("the reference method counts rays: give rays >= 1")
+        if self.rays is not None and (not isinstance(self.rays, (int, np.integer)) or self.rays < 1):
+            raise InputError(f"rays must be a whole number >= 1, got {self.rays!r}")
+        if not (self.step > 0 and math.isfinite(self.step)):
+            raise InputError(f"step must be a positive number of cells, got {self.step}")
+        if not self.maxsearch > 0:
+            raise InputError(f"maxsearch must be a positive number of cells, got {self.maxsearch}")
+        if self.method == "sweep" and math.isfinite(self.maxsearch):
+            raise InputError("the sweep method has unlimited reach; use method 'march' "
+                             "or 'reference' with maxsearch")
+        self.groups = self.sun.ray_groups(self.rays) if self.rays is not None else None
+        low = self.sun.lowest_lit_altitude(self.rays)
+        self.dark = low is None
+        self.tan_low = math.tan(math.radians(low)) if low is not None else math.inf
+        if self.rays is not None:
+            self.azimuths = [g.azimuth for g in self.groups]
+        else:
+            self.azimuths = self.sun.azimuths()
+        self._dirs = {az: march_directions(self.dx_row, self.dy_row, az) for az in self.azimuths}
+        self._sweeps = {}
+        if self.method == "sweep":
+            self._sweeps = {az: plan_sweep(self.dx_row, self.dy_row, az, self.ncols)
+                            for az in self.azimuths}
+
+    # -- horizons -----------------------------------------------------------------
+    def _horizon(self, z: np.ndarray, tile: Tile, az: float) -> np.ndarray:
+        """Tangent of the horizon toward ``az`` over the tile's core."""
+        r0, r1, c0, c1 = tile.core_in_read
+        rr = slice(tile.read[0], tile.read[1])
+        if self.method == "march":
+            vr, vc, mg = self._dirs[az]
+            out = np.empty((r1 - r0, c1 - c0))
+            march_horizon(z, vr[rr], vc[rr], mg[rr], self.step, self.maxsearch, self.zmax,
+                          self.tan_low, r0, r1, c0, c1, out)
+            return out
+        g = self._sweeps[az]
+        orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
+                              slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
+        zo = np.ascontiguousarray(g.orient(z))
+        ho = np.empty_like(zo)
+        ell = g.ell[rr] if g.per_line else g.ell
+        sweep_horizon(zo, g.Fi[orr], g.Ff[orr], g.D[orr], ell, g.per_line, self.tan_low, ho)
+        full = np.empty_like(z)
+        g.orient(full)[...] = ho
+        return full[r0:r1, c0:c1]
+
+    # -- one tile -----------------------------------------------------------------
+    def shade_tile(self, z: np.ndarray, tile: Tile) -> np.ndarray:
+        """Intensity 0..1 (float32) of the tile's core; NaN where ``z`` is NaN.
+
+        ``z`` is the tile's read window: elevations in metres, float64, NaN
+        for nodata.
+        """
+        r0, r1, c0, c1 = tile.core_in_read
+        core = z[r0:r1, c0:c1]
+        if self.dark:
+            return np.where(np.isnan(core), np.float32(np.nan), np.float32(0.0)).astype(np.float32)
+        if self.method == "reference":
+            return self._reference(z, tile)
+        if self.rays is not None:
+            counts = np.zeros(core.shape)
+            for g in self.groups:
+                count_lit_rays(self._horizon(z, tile, g.azimuth), g.tan_alt, counts)
+            out = (counts / self.rays).astype(np.float32)
+            out[np.isnan(core)] = np.nan
+            return out
+        hs = [self._horizon(z, tile, az) for az in self.azimuths]
+        sun = self.sun
+        out = np.empty(core.shape)
+        back = hs[1] if len(hs) > 1 else hs[0]
+        disc_lit_fraction(hs[0], back, len(hs) > 1, math.radians(sun.altitude),
+                          math.radians(sun.radius), out)
+        return out.astype(np.float32)
+
+    def _reference(self, z, tile):
+        r0, r1, c0, c1 = tile.core_in_read
+        rr = slice(tile.read[0], tile.read[1])
+        vr = np.stack([self._dirs[g.azimuth][0][rr] for g in self.groups])
+        vc = np.stack([self._dirs[g.azimuth][1][rr] for g in self.groups])
+        mg = np.stack([self._dirs[g.azimuth][2][rr] for g in self.groups])
+        ray_dir = np.concatenate([np.full(g.tan_alt.size, k, dtype=np.int64)
+                                  for k, g in enumerate(self.groups)])
+        ray_tan = np.concatenate([g.tan_alt for g in self.groups])
+        out = np.empty((r1 - r0, c1 - c0), dtype=np.float32)
+        raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, self.rays, self.step, self.maxsearch,
+                       self.zmax, r0, r1, c0, c1, out)
+        return out

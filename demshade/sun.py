@@ -1,0 +1,213 @@
+"""The light model: a sun of finite angular size, and the rays that sample it.
+
+Conventions (used everywhere in demshade):
+
+* ``azimuth`` is in degrees clockwise from grid north (0 = N, 90 = E,
+  315 = NW light). Any real value is accepted and wrapped into [0, 360).
+* ``altitude`` is in degrees above the horizon, in [-90, 90].
+* ``sun_diameter`` is the angular diameter of the sun's disc in degrees
+  (0.533 = the real sun; 0 = a point light, hard shadows).
+
+Rays. The counted model casts ``rays`` shadow rays at altitudes that split the
+disc into ``rays`` slices of *equal area*: ray ``k`` sits at the altitude below
+which ``(k + 0.5) / rays`` of the disc's area lies. The fraction of rays that
+reach the sky therefore converges, as ``rays`` grows, to the analytic fraction
+of the disc's area above the horizon line (:func:`disc_fraction_above`).
+
+Horizon and zenith. The part of the disc below altitude 0 never lights a cell
+(it is under the astronomical horizon). Rays whose altitude is above 90 deg
+point past the zenith: they are folded onto the opposite azimuth at altitude
+``180 - alt``, so a sun at the zenith is handled exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+
+def sincosd(deg: float) -> tuple[float, float]:
+    """Return ``(sin, cos)`` of an angle in degrees, exact at multiples of 45.
+
+    The angle is reduced to an octant first, so that ``sincosd(90 - x)`` is
+    ``cosd, sind`` of ``x`` bit for bit. This keeps results symmetric under
+    90-degree rotations of the scene.
+    """
+    d = math.fmod(deg, 360.0)
+    if d < 0:
+        d += 360.0
+    q = int(d // 90.0)
+    r = d - 90.0 * q  # in [0, 90)
+    if r > 45.0:
+        c0 = math.sin(math.radians(90.0 - r))
+        s0 = math.cos(math.radians(90.0 - r))
+    elif r == 45.0:
+        s0 = c0 = math.sqrt(0.5)
+    else:
+        s0 = math.sin(math.radians(r))
+        c0 = math.cos(math.radians(r))
+    if q == 0:
+        return s0, c0
+    if q == 1:
+        return c0, -s0
+    if q == 2:
+        return -s0, -c0
+    return -c0, s0
+
+
+def _segment_area_below(u: np.ndarray) -> np.ndarray:
+    """Fraction of a unit disc's area below the horizontal line at height ``u``."""
+    u = np.clip(u, -1.0, 1.0)
+    return 0.5 + (u * np.sqrt(1.0 - u * u) + np.arcsin(u)) / math.pi
+
+
+def disc_fraction_above(theta_deg, altitude_deg: float, sun_diameter_deg: float):
+    """Fraction of the sun's disc above a horizon line at ``theta_deg``.
+
+    Small-angle (flat) geometry: the disc has radius ``sun_diameter / 2`` deg
+    and centre ``altitude``; a horizon line at elevation angle ``theta`` hides
+    the circular segment below it. Vectorised over ``theta_deg``.
+    """
+    theta = np.asarray(theta_deg, dtype=np.float64)
+    rho = 0.5 * sun_diameter_deg
+    if rho <= 0:
+        return (theta <= altitude_deg).astype(np.float64)
+    return 1.0 - _segment_area_below((theta - altitude_deg) / rho)
+
+
+def equal_area_offsets(n: int) -> np.ndarray:
+    """Heights ``u_k`` in (-1, 1) (units of the disc radius) of ``n`` rays.
+
+    ``u_k`` is where the area of the unit disc below the line is
+    ``(k + 0.5) / n``: each ray stands for an equal slice of the disc.
+    """
+    target = (np.arange(n, dtype=np.float64) + 0.5) / n
+    lo = np.full(n, -1.0)
+    hi = np.full(n, 1.0)
+    for _ in range(64):  # bisection to full float64 precision
+        mid = 0.5 * (lo + hi)
+        below = _segment_area_below(mid) < target
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True)
+class RayGroup:
+    """Rays that share one azimuth (so one horizon serves them all).
+
+    ``tan_alt`` holds ``tan(altitude)`` of each ray, every altitude in (0, 90].
+    """
+
+    azimuth: float
+    tan_alt: np.ndarray
+
+
+@dataclass(frozen=True)
+class Sun:
+    """A sun (or any distant light) of finite angular size.
+
+    Parameters
+    ----------
+    azimuth : float
+        Degrees clockwise from grid north; wrapped into [0, 360).
+    altitude : float
+        Degrees above the horizon, -90..90.
+    sun_diameter : float
+        Angular diameter of the disc, degrees, 0..20 (0 = point light).
+    """
+
+    azimuth: float = 315.0
+    altitude: float = 45.0
+    sun_diameter: float = 0.533
+
+    def __post_init__(self):
+        for name in ("azimuth", "altitude", "sun_diameter"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+                raise InputError(f"{name} must be a finite number of degrees, got {v!r}")
+        if not -90.0 <= self.altitude <= 90.0:
+            raise InputError(
+                f"altitude must be between -90 and 90 degrees, got {self.altitude}; "
+                "use the angle of the sun above the horizon"
+            )
+        if not 0.0 <= self.sun_diameter <= 20.0:
+            raise InputError(
+                f"sun diameter must be between 0 and 20 degrees, got {self.sun_diameter} "
+                "(the real sun is 0.533)"
+            )
+        object.__setattr__(self, "azimuth", float(self.azimuth) % 360.0)
+        object.__setattr__(self, "altitude", float(self.altitude))
+        object.__setattr__(self, "sun_diameter", float(self.sun_diameter))
+
+    @property
+    def radius(self) -> float:
+        return 0.5 * self.sun_diameter
+
+    @property
+    def top(self) -> float:
+        """Altitude of the disc's upper edge, degrees (may exceed 90)."""
+        return self.altitude + self.radius
+
+    @property
+    def bottom(self) -> float:
+        """Altitude of the disc's lower edge, degrees (may be below 0)."""
+        return self.altitude - self.radius
+
+    def ray_altitudes(self, rays: int) -> np.ndarray:
+        """Altitudes (degrees, unfolded) of ``rays`` equal-area rays, ascending."""
+        if rays < 1:
+            raise InputError(f"rays must be at least 1, got {rays}")
+        if self.radius == 0:
+            return np.full(rays, self.altitude)
+        return self.altitude + self.radius * equal_area_offsets(rays)
+
+    def ray_groups(self, rays: int) -> list[RayGroup]:
+        """Rays above the horizon, grouped by azimuth (at most two groups).
+
+        Rays at or below altitude 0 are dropped (they never light a cell) but
+        still count in the denominator ``rays``. Rays past the zenith are
+        folded onto ``azimuth + 180``.
+        """
+        alts = self.ray_altitudes(rays)
+        direct = alts[(alts > 0) & (alts <= 90)]
+        folded = 180.0 - alts[alts > 90]
+        groups = []
+        if direct.size:
+            groups.append(RayGroup(self.azimuth, _tand(direct)))
+        if folded.size:
+            groups.append(RayGroup((self.azimuth + 180.0) % 360.0, _tand(folded)))
+        return groups
+
+    def lowest_lit_altitude(self, rays: int | None) -> float | None:
+        """Lowest altitude (degrees) that can light a cell, or None if none can.
+
+        With ``rays`` given (counted model): the lowest ray above 0. With
+        ``rays=None`` (analytic disc): the disc's lower edge, floored at 0.
+        Any terrain seen below this angle cannot shade a cell: this sets the
+        reach of shadows and the size of tile halos.
+        """
+        if rays is None:
+            if self.top <= 0:
+                return None
+            return max(self.bottom, 0.0) if self.top < 180 else 0.0
+        alts = self.ray_altitudes(rays)
+        alts = np.where(alts > 90, 180.0 - alts, alts)
+        alts = alts[alts > 0]
+        return float(alts.min()) if alts.size else None
+
+    def azimuths(self) -> list[float]:
+        """Azimuths a horizon is needed for (the opposite one only past zenith)."""
+        out = [self.azimuth]
+        if self.top > 90:
+            out.append((self.azimuth + 180.0) % 360.0)
+        return out
+
+
+def _tand(deg: np.ndarray) -> np.ndarray:
+    t = np.tan(np.radians(deg))
+    return np.where(deg >= 90.0, np.inf, t)
