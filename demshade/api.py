@@ -23,15 +23,15 @@ from .tiling import core_windows, plan_tiles
 
 DEFAULT_TILE = 512
 
-#: Quality presets: method, step (cells) and ray handling. ``rays=None`` in a
-#: preset means "the rays the caller asked for".
+#: Quality presets: the method and, for the sweep, how many rows next to each
+#: cell are traced exactly (see README "Accuracy" for what each costs and errs).
 QUALITY = {
-    "draft": {"method": "sweep", "step": None},
-    "default": {"method": "sweep", "step": None},
-    "exact": {"method": "march", "step": 0.1},
+    "draft": {"method": "sweep", "near": 8},
+    "default": {"method": "sweep", "near": 64},
+    "exact": {"method": "exact", "near": 64},
 }
 #: Default march step in grid units (see README: step convergence).
-DEFAULT_STEP = 0.25
+DEFAULT_STEP = 0.05
 
 
 @dataclass
@@ -46,6 +46,7 @@ class Options:
     zscale: float
     tile_size: int
     workers: int
+    near: int = 8
 
     def describe(self) -> dict:
         return {"azimuth": self.sun.azimuth, "altitude": self.sun.altitude,
@@ -85,11 +86,11 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if method is None:
         method = preset["method"]
         if method == "sweep" and math.isfinite(ms):
-            method = "march"  # the sweep cannot stop early
+            method = "exact"  # the sweep cannot stop early
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if step is None:
-        step = preset["step"] or DEFAULT_STEP
+        step = DEFAULT_STEP
     if rays is not None and (isinstance(rays, bool) or not isinstance(rays, (int, np.integer))
                              or rays < 1):
         raise InputError(f"rays must be a whole number >= 1, got {rays!r}")
@@ -104,7 +105,7 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}")
     return Options(sun, method, None if rays is None else int(rays), float(step), ms,
-                   float(zscale), int(tile_size), int(workers))
+                   float(zscale), int(tile_size), int(workers), int(preset["near"]))
 
 
 def _cellsizes_from_arg(cellsize, rows) -> CellSizes:
@@ -124,7 +125,8 @@ def _cellsizes_from_arg(cellsize, rows) -> CellSizes:
 
 def _plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
     model = ShadowModel(opts.sun, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
-                        rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch)
+                        rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch,
+                        near=opts.near)
     tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
                        cells.dx, cells.dy, opts.maxsearch)
     return model, tiles

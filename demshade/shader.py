@@ -11,8 +11,12 @@ Methods
 ``march``
     One march per cell along the same path; the horizon angle gives the
     counted rays (identical to ``reference``) or the analytic disc fraction.
+``exact``
+    One trace per cell through every bilinear patch on the path, with the
+    exact maximum inside each: the ``step -> 0`` limit of ``march``.
 ``sweep``
-    The O(n) convex-hull sweep along sun-aligned lines; unlimited reach only.
+    The O(n) convex-hull sweep along sun-aligned lines for the far field,
+    ``exact`` for the nearest ``near`` rows; unlimited reach only.
 """
 
 from __future__ import annotations
@@ -24,13 +28,13 @@ import numpy as np
 
 from .errors import InputError
 from .kernels.intensity import count_lit_rays, disc_lit_fraction
-from .kernels.raymarch import march_horizon, raymarch_shade
+from .kernels.raymarch import exact_horizon, march_horizon, raymarch_shade
 from .kernels.sweep import sweep_horizon
 from .paths import march_directions, plan_sweep
 from .sun import Sun
 from .tiling import Tile
 
-METHODS = ("reference", "march", "sweep")
+METHODS = ("reference", "march", "exact", "sweep")
 
 
 @dataclass
@@ -55,6 +59,8 @@ class ShadowModel:
         March step in grid units (``reference`` and ``march``).
     maxsearch : float
         Longest path in grid units (``inf`` = unlimited).
+    near : int
+        Rows next to each cell traced exactly by the ``sweep`` method.
     """
 
     sun: Sun
@@ -66,6 +72,7 @@ class ShadowModel:
     rays: int | None = 10
     step: float = 0.25
     maxsearch: float = math.inf
+    near: int = 8
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -78,6 +85,8 @@ class ShadowModel:
             raise InputError(f"step must be a positive number of cells, got {self.step}")
         if not self.maxsearch > 0:
             raise InputError(f"maxsearch must be a positive number of cells, got {self.maxsearch}")
+        if not (isinstance(self.near, (int, np.integer)) and self.near >= 1):
+            raise InputError(f"near must be a whole number of rows >= 1, got {self.near!r}")
         if self.method == "sweep" and math.isfinite(self.maxsearch):
             raise InputError("the sweep method has unlimited reach; use method 'march' "
                              "or 'reference' with maxsearch")
@@ -100,22 +109,31 @@ class ShadowModel:
         """Tangent of the horizon toward ``az`` over the tile's core."""
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])
+        vr, vc, mg = (a[rr] for a in self._dirs[az])
+        out = np.empty((r1 - r0, c1 - c0))
         if self.method == "march":
-            vr, vc, mg = self._dirs[az]
-            out = np.empty((r1 - r0, c1 - c0))
-            march_horizon(z, vr[rr], vc[rr], mg[rr], self.step, self.maxsearch, self.zmax,
-                          self.tan_low, r0, r1, c0, c1, out)
+            march_horizon(z, vr, vc, mg, self.step, self.maxsearch, self.zmax, self.tan_low,
+                          r0, r1, c0, c1, out)
+            return out
+        if self.method == "exact":
+            exact_horizon(z, vr, vc, mg, self.maxsearch, self.zmax, self.tan_low, r0, r1, c0,
+                          c1, out)
             return out
         g = self._sweeps[az]
+        # near field: exact over the first ``near`` rows (columns) toward the sun
+        v = np.abs(vc if g.transpose else vr)
+        exact_horizon(z, vr, vc, mg, self.near / max(float(v.min()), 1e-12), self.zmax,
+                      self.tan_low, r0, r1, c0, c1, out)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
         ho = np.empty_like(zo)
         ell = g.ell[rr] if g.per_line else g.ell
-        sweep_horizon(zo, g.Fi[orr], g.Ff[orr], g.D[orr], ell, g.per_line, self.tan_low, ho)
+        sweep_horizon(zo, g.Fi[orr], g.Ff[orr], g.D[orr], ell, g.per_line, self.tan_low,
+                      self.near, ho)
         full = np.empty_like(z)
         g.orient(full)[...] = ho
-        return full[r0:r1, c0:c1]
+        return np.maximum(out, full[r0:r1, c0:c1])
 
     # -- one tile -----------------------------------------------------------------
     def shade_tile(self, z: np.ndarray, tile: Tile) -> np.ndarray:

@@ -213,3 +213,143 @@ def march_horizon(z, vr, vc, mg, step, maxsearch, zmax, t_floor, r0, r1, c0, c1,
                     if tq > hmax:
                         hmax = tq
             out[i - r0, j - c0] = hmax
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _ratio_max(P, Q, R, z0, s_a, s_b, best):
+    """max(best, max over s in [s_a, s_b] of (P + Q s + R s^2 - z0) / s), s_a >= 0.
+
+    At ``s_a == 0`` the start node itself has ``P == z0`` and the ratio tends
+    to ``Q`` (the directional derivative).
+    """
+    k = P - z0
+    g = k / s_a + Q + R * s_a if s_a > 0.0 else Q
+    if g > best:
+        best = g
+    g = k / s_b + Q + R * s_b
+    if g > best:
+        best = g
+    if R != 0.0 and s_a > 0.0:
+        q = k / R
+        if q > 0.0:
+            s_star = math.sqrt(q)
+            if s_a < s_star < s_b:
+                g = k / s_star + Q + R * s_star
+                if g > best:
+                    best = g
+    return best
+
+
+@njit(cache=True, nogil=True)
+def exact_horizon(z, vr, vc, mg, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
+    """Exact horizon over the bilinear surface, one patch at a time (no step).
+
+    The path from each cell toward the sun is traced through every bilinear
+    patch it crosses (a DDA over grid lines). Inside a patch the surface along
+    the path is a quadratic ``h(s)``, so ``max (h(s) - z0) / s`` has a closed
+    form (endpoints and the stationary point ``s* = sqrt((P - z0) / R)``). This
+    is the limit of :func:`march_horizon` as ``step -> 0``. The direction is
+    re-read at every patch from the per-row ``vr, vc, mg`` (curved paths on
+    geographic grids). Patches with a nodata corner are sampled at their ends
+    and middle with the renormalised :func:`bilinear`. Arguments and result as
+    :func:`march_horizon`; ``maxsearch`` is in grid units.
+    """
+    rows, cols = z.shape
+    for i in range(r0, r1):
+        for j in range(c0, c1):
+            z0 = z[i, j]
+            if z0 != z0:
+                out[i - r0, j - c0] = np.nan
+                continue
+            out[i - r0, j - c0] = _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0,
+                                             rows, cols)
+
+
+@njit(cache=True, nogil=True)
+def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
+    head = zmax - z0
+    best = t_floor
+    dr = 0.0  # offsets from the cell, grid units
+    dc = 0.0
+    s = 0.0  # ground metres so far
+    g = 0.0  # grid units so far
+    while g < maxsearch:
+        ddr, ddc, dsm = path_step(vr, vc, mg, i, dr, 1.0)  # unit-step direction here
+        ur = ddr
+        uc = ddc
+        m = dsm
+        # grid units to the next row and column lines (offset space)
+        if ur > 0.0:
+            tr = (math.floor(dr) + 1.0 - dr) / ur
+        elif ur < 0.0:
+            tr = (dr - (math.ceil(dr) - 1.0)) / (-ur)
+        else:
+            tr = math.inf
+        if uc > 0.0:
+            tc = (math.floor(dc) + 1.0 - dc) / uc
+        elif uc < 0.0:
+            tc = (dc - (math.ceil(dc) - 1.0)) / (-uc)
+        else:
+            tc = math.inf
+        L = tr if tr < tc else tc
+        if g + L > maxsearch:
+            L = maxsearch - g
+        # the patch holding this segment, from its midpoint
+        mr = dr + 0.5 * L * ur
+        mc = dc + 0.5 * L * uc
+        pr = math.floor(mr)
+        pc = math.floor(mc)
+        ri = i + int(pr)
+        ci = j + int(pc)
+        if ri < 0 or ci < 0 or ri >= rows or ci >= cols:
+            break
+        r1_ = ri + 1 if ri + 1 < rows else ri
+        c1_ = ci + 1 if ci + 1 < cols else ci
+        if (r1_ == ri and mr - pr > 0.0) or (c1_ == ci and mc - pc > 0.0):
+            break  # the segment leaves the extent of cell centres
+        s_a = s
+        s_b = s + m * L
+        z00 = z[ri, ci]
+        z01 = z[ri, c1_]
+        z10 = z[r1_, ci]
+        z11 = z[r1_, c1_]
+        if L > 0.0:
+            if z00 == z00 and z01 == z01 and z10 == z10 and z11 == z11:
+                u0 = dr - pr
+                w0 = dc - pc
+                a = z00
+                b = z10 - z00
+                c = z01 - z00
+                d = z00 - z01 - z10 + z11
+                A = a + b * u0 + c * w0 + d * u0 * w0
+                B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
+                C = d * ur * uc
+                # h as a quadratic in ground distance s: tau = (s - s_a) / m
+                R = C / (m * m)
+                Q = B / m - 2.0 * R * s_a
+                P = A - (B / m) * s_a + R * s_a * s_a
+                best = _ratio_max(P, Q, R, z0, s_a, s_b, best)
+            else:  # a nodata corner: sample the middle and the end of the segment
+                for frac in (0.5, 1.0):
+                    tt = L * frac
+                    sr = dr + tt * ur
+                    sc = dc + tt * uc
+                    fr_ = math.floor(sr)
+                    fc_ = math.floor(sc)
+                    rr = i + int(fr_)
+                    cc = j + int(fc_)
+                    if rr < 0 or cc < 0 or rr >= rows or cc >= cols:
+                        continue
+                    h = bilinear(z, rr, sr - fr_, cc, sc - fc_)
+                    ss = s + m * tt
+                    if h == h:
+                        v = (h - z0) / ss
+                        if v > best:
+                            best = v
+        dr += L * ur
+        dc += L * uc
+        s = s_b
+        g += L
+        if s > 0.0 and head / s <= best:
+            break
+    return best

@@ -13,9 +13,10 @@ a row) interpolation between its two neighbouring cells, and the two cells it
 passes between query the line's hull with their *own* elevation. A cell's
 horizon is the distance-weighted mean of the two lines passing either side of
 it (the lines are one column apart, so the weights are ``1 - Ff`` and
-``Ff``). Rows are the only sample points: the bilinear surface between rows
-is not sampled, which is the method's approximation (measured in
-``bench/accuracy.py``).
+``Ff``). Rows are the only sample points and a cell's far field is
+interpolated between two lines: that is the method's approximation, so the
+nearest ``near`` rows are left to the exact per-patch march, where it would
+hurt most (measured in ``bench/accuracy.py``).
 """
 
 import math
@@ -42,7 +43,7 @@ def _hull_tangent(sD, sH, top, Dq, hq):
 
 
 @njit(cache=True, nogil=True)
-def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, out):
+def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
     """Tangent of the horizon angle of every cell of an oriented raster.
 
     Parameters
@@ -58,6 +59,10 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, out):
         of ``D`` when ``per_line`` is true.
     t_floor : float
         Horizons below this tangent are reported as ``t_floor``.
+    near : int
+        Rows left out next to each cell (>= 1): the hull a cell in row ``r``
+        queries holds the line's samples of rows ``<= r - near`` only. The
+        caller supplies the near field exactly (see ``exact_horizon``).
     out : float64[rows, cols]
         Result; NaN where ``z`` is NaN.
     """
@@ -74,9 +79,13 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, out):
             fmax = Fi[r]
     sD = np.empty(rows)
     sH = np.empty(rows)
+    qD = np.empty(near)  # samples waiting to join the hull (ring buffer)
+    qH = np.empty(near)
     for b in range(-fmax - 1, cols - fmin):
         top = -1
         dline = 0.0
+        for q in range(near):
+            qH[q] = np.nan
         for r in range(rows):
             k = b + Fi[r]
             f = Ff[r]
@@ -88,6 +97,22 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, out):
                 Dr = dline
             else:
                 Dr = D[r]
+            # the sample of row r - near joins the hull
+            slot = r % near
+            hs = qH[slot]
+            qH[slot] = np.nan
+            if hs == hs:
+                Ds = qD[slot]
+                while top >= 1:
+                    s_top = (sH[top] - hs) / (Ds - sD[top])
+                    s_prev = (sH[top - 1] - hs) / (Ds - sD[top - 1])
+                    if s_prev >= s_top:
+                        top -= 1
+                    else:
+                        break
+                top += 1
+                sD[top] = Ds
+                sH[top] = hs
             if k < -1 or k >= cols:
                 continue
             # the two cells this line passes between query its hull
@@ -101,7 +126,7 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, out):
                 if zc == zc:
                     h = _hull_tangent(sD, sH, top, Dr, zc)
                     out[r, k + 1] += f * (h if h > t_floor else t_floor)
-            # the line's own sample joins the hull
+            # the line's own sample waits ``near`` rows before it joins the hull
             if k < 0 or (f > 0.0 and k + 1 >= cols):
                 continue
             za = z[r, k]
@@ -119,16 +144,8 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, out):
                 if za != za:
                     continue
                 hs = za
-            while top >= 1:
-                s_top = (sH[top] - hs) / (Dr - sD[top])
-                s_prev = (sH[top - 1] - hs) / (Dr - sD[top - 1])
-                if s_prev >= s_top:
-                    top -= 1
-                else:
-                    break
-            top += 1
-            sD[top] = Dr
-            sH[top] = hs
+            qD[slot] = Dr
+            qH[slot] = hs
     for r in range(rows):
         for c in range(cols):
             if z[r, c] != z[r, c]:

@@ -1,0 +1,1 @@
+"""The ``demshade`` command line: a thin layer over :mod:`demshade.api`."""

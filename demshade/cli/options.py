@@ -1,0 +1,18 @@
+"""Click options shared by every subcommand (rio conventions)."""
+
+import click
+
+overwrite_opt = click.option("--overwrite", is_flag=True,
+                             help="Replace the output file if it exists.")
+output_opt = click.option("-o", "--output", "output", required=True,
+                          type=click.Path(dir_okay=False), help="Output GeoTIFF path.")
+creation_opt = click.option("--co", "--profile", "creation_options", multiple=True,
+                            metavar="NAME=VALUE",
+                            help="GDAL creation option, repeatable (e.g. --co COMPRESS=LZW).")
+verbose_opt = click.option("-v", "--verbose", count=True,
+                           help="Report the plan (cell size, reach, halo, tiles); -vv adds "
+                                "tracebacks on errors.")
+quiet_opt = click.option("-q", "--quiet", is_flag=True,
+                         help="No progress bar, no warnings.")
+band_opt = click.option("-b", "--band", default=1, show_default=True, type=click.IntRange(1),
+                        help="DEM band to shade.")

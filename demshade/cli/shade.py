@@ -1,0 +1,127 @@
+"""``demshade shade``: soft cast shadows of a DEM to a georeferenced GeoTIFF."""
+
+import math
+import sys
+
+import click
+
+from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_opt,
+                      verbose_opt)
+
+
+@click.command(short_help="Cast soft shadows over a DEM.")
+@click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
+@output_opt
+@click.option("-a", "--azimuth", default=315.0, show_default=True, type=float,
+              help="Sun azimuth, degrees clockwise from north (315 = NW light).")
+@click.option("-e", "--altitude", default=45.0, show_default=True,
+              type=click.FloatRange(-90, 90), help="Sun altitude above the horizon, degrees.")
+@click.option("--sun-diameter", default=0.533, show_default=True,
+              type=click.FloatRange(0, 20), help="Angular diameter of the sun, degrees "
+              "(0 = point light, hard shadows).")
+@click.option("-r", "--rays", default=10, show_default=True, type=click.IntRange(1),
+              help="Shadow rays across the sun's disc (intensity levels 0, 1/rays .. 1).")
+@click.option("--analytic", is_flag=True,
+              help="Exact fraction of the disc above the horizon instead of counted rays "
+                   "(not with --method reference).")
+@click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
+              show_default=True, help="Preset for --method and --step.")
+@click.option("--method", type=click.Choice(["reference", "march", "exact", "sweep"]),
+              default=None,
+              help="Kernel: reference = one stepped march per ray (the oracle); march = one "
+                   "stepped march per cell; exact = per-patch exact trace per cell; sweep = "
+                   "O(n) hull sweep + exact near field. Default: from --quality.")
+@click.option("--maxsearch", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Longest shadow ray, cells (default: unlimited, to the raster edge).")
+@click.option("--step", type=click.FloatRange(min=0, min_open=True, max=4), default=None,
+              help="March step, cells (reference and march methods). Default: 0.05.")
+@click.option("-z", "--zscale", default=1.0, show_default=True,
+              type=click.FloatRange(min=0, min_open=True),
+              help="Metres per elevation unit (0.3048 for feet).")
+@band_opt
+@click.option("-j", "--workers", type=click.IntRange(1), default=None,
+              help="Worker threads (default: all cores).")
+@click.option("--tile-size", type=click.IntRange(16), default=512, show_default=True,
+              help="Tile edge, cells (each tile is padded by the halo its shadows need).")
+@click.option("--dtype", type=click.Choice(["float32", "uint8"]), default="float32",
+              show_default=True, help="float32 0..1, or uint8 0..254 with 255 = nodata.")
+@creation_opt
+@overwrite_opt
+@verbose_opt
+@quiet_opt
+@click.pass_context
+def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, quality, method,
+          maxsearch, step, zscale, band, workers, tile_size, dtype, creation_options, overwrite,
+          verbose, quiet):
+    """Cast soft shadows from the sun over DEM and write their intensity to OUTPUT.
+
+    Each cell gets the fraction of the sun's disc it sees (1 = full sun, 0 =
+    full shadow), from shadow rays marched over the bilinear surface. The
+    output is a float32 GeoTIFF on the DEM's exact grid (CRS, transform,
+    nodata). Cell sizes come from the CRS: metres per degree per row for
+    geographic DEMs.
+
+    \b
+    Examples:
+      demshade shade dem.tif -o shadow.tif
+      demshade shade dem.tif -o dawn.tif --azimuth 90 --altitude 5
+      demshade shade dem.tif -o s.tif --rays 32 --quality exact --overwrite
+      demshade shade dem_ft.tif -o s.tif --zscale 0.3048 --dtype uint8 --co COMPRESS=LZW
+    """
+    from .. import api
+    from ..errors import InputError
+    from ..io import parse_creation_options
+    from .main import setup_logging
+
+    setup_logging(ctx, verbose, quiet)
+    kwargs = dict(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
+                  rays=None if analytic else rays, maxsearch=maxsearch, step=step,
+                  method=method, quality=quality, zscale=zscale, tile_size=tile_size,
+                  workers=workers)
+    try:
+        api.resolve_options(**kwargs)
+        if analytic and method == "reference":
+            raise InputError("--analytic needs --method march, exact or sweep")
+        creation = parse_creation_options(creation_options)
+    except InputError as e:
+        raise click.UsageError(str(e), ctx) from None
+
+    bar = None
+
+    def on_plan(report):
+        nonlocal bar
+        if verbose:
+            o = report.options
+            reach = report.reach_m
+            click.echo(f"demshade: {report.shape[0]} x {report.shape[1]} cells; {report.cells}",
+                       err=True)
+            click.echo(f"demshade: sun az {o['azimuth']:g} alt {o['altitude']:g} disc "
+                       f"{o['sun_diameter']:g} deg; method {o['method']}, rays {o['rays']}, "
+                       f"step {o['step']:g}, maxsearch {o['maxsearch'] or 'unlimited'}", err=True)
+            click.echo(f"demshade: reach {_fmt_reach(reach)}; {report.tiles} tiles, largest halo "
+                       f"top/bottom/left/right {report.halo_max} cells", err=True)
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+            bar = tqdm(total=report.tiles, unit="tile", file=sys.stderr, leave=False)
+
+    def progress(done, total):
+        if bar is not None:
+            bar.update(done - bar.n)
+
+    try:
+        report = api.shade_file(dem, output, band=band, dtype=dtype, creation_options=creation,
+                                overwrite=overwrite, progress=progress, on_plan=on_plan,
+                                **kwargs)
+    finally:
+        if bar is not None:
+            bar.close()
+    if verbose:
+        click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)
+
+
+def _fmt_reach(reach):
+    if reach is None:
+        return "none (sun below the horizon)"
+    if math.isinf(reach):
+        return "unlimited (sun at the horizon)"
+    return f"{reach:,.0f} m"
