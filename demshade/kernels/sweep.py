@@ -120,12 +120,12 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                 zc = z[r, k]
                 if zc == zc:
                     h = _hull_tangent(sD, sH, top, Dr, zc)
-                    out[r, k] += (1.0 - f) * (h if h > t_floor else t_floor)
+                    out[r, k] += (1.0 - f) * (h - t_floor if h > t_floor else 0.0)
             if f > 0.0 and k + 1 < cols:
                 zc = z[r, k + 1]
                 if zc == zc:
                     h = _hull_tangent(sD, sH, top, Dr, zc)
-                    out[r, k + 1] += f * (h if h > t_floor else t_floor)
+                    out[r, k + 1] += f * (h - t_floor if h > t_floor else 0.0)
             # the line's own sample waits ``near`` rows before it joins the hull
             if k < 0 or (f > 0.0 and k + 1 >= cols):
                 continue
@@ -146,7 +146,10 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                 hs = za
             qD[slot] = Dr
             qH[slot] = hs
+    # interpolated excess over the floor: no excess gives exactly ``t_floor``
     for r in range(rows):
         for c in range(cols):
             if z[r, c] != z[r, c]:
                 out[r, c] = np.nan
+            else:
+                out[r, c] += t_floor

@@ -1,0 +1,56 @@
+"""Shared fixtures: the real DEMs in ../shared/data and tiny GeoTIFFs made here."""
+
+import os
+import pathlib
+
+import numpy as np
+import pytest
+import rasterio
+from click.testing import CliRunner
+from rasterio.transform import from_origin
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data"
+SAMPLE = ROOT / "sample_data"
+
+#: every DEM in ../shared/data (the imagery files are not DEMs)
+DEMS = ["jacksboro_srtm3.tif", "rmnp_dem.tif", "storml_elev_nodata.tif",
+        "storml_elev_filled.tif", "exploradores_aster_dem.tif", "topobathy_merc.tif"]
+
+
+def shared(name):
+    p = SHARED / name
+    if not p.exists():
+        pytest.skip(f"{p} is not here (the shared data folder sits beside the project)")
+    return str(p)
+
+
+@pytest.fixture
+def runner():
+    return CliRunner()
+
+
+def write_tif(path, data, *, crs="EPSG:32612", transform=None, nodata=None, res=30.0):
+    data = np.asarray(data)
+    if data.ndim == 2:
+        data = data[None]
+    transform = transform or from_origin(500000.0, 5000000.0, res, res)
+    with rasterio.open(path, "w", driver="GTiff", width=data.shape[2], height=data.shape[1],
+                       count=data.shape[0], dtype=data.dtype, crs=crs, transform=transform,
+                       nodata=nodata) as dst:
+        dst.write(data)
+    return str(path)
+
+
+def rough_terrain(rows, cols, seed=0, relief=300.0):
+    """Seeded fractal-ish terrain in metres (smooth hills plus roughness)."""
+    rng = np.random.default_rng(seed)
+    z = rng.normal(size=(rows, cols)).cumsum(0).cumsum(1)
+    z -= z.mean(0, keepdims=True)
+    z = (z - z.min()) / (np.ptp(z) or 1.0) * relief
+    return z + rng.normal(scale=relief * 0.01, size=z.shape)
+
+
+def listdir_clean(path):
+    """Files in a folder, to check that no temporary file was left behind."""
+    return sorted(os.listdir(path))

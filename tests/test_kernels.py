@@ -1,0 +1,70 @@
+"""Fast kernels against the slow obvious ones."""
+
+import math
+
+import numpy as np
+import pytest
+
+import demshade
+from demshade.kernels.raymarch import exact_horizon, march_horizon
+from demshade.paths import march_directions
+
+from conftest import rough_terrain
+
+
+@pytest.mark.parametrize("az", [0, 37, 90, 163, 250, 315])
+@pytest.mark.parametrize("alt", [5.0, 25.0])
+def test_horizon_march_counts_exactly_what_the_oracle_counts(az, alt):
+    z = rough_terrain(40, 50, seed=3)
+    z[10:13, 20:24] = np.nan
+    kw = dict(cellsize=(30.0, 22.0), azimuth=az, altitude=alt, rays=10, step=0.1)
+    ref = demshade.shade(z, method="reference", **kw)
+    fast = demshade.shade(z, method="march", **kw)
+    np.testing.assert_array_equal(ref, fast)
+
+
+def test_stepped_march_converges_to_the_exact_trace_from_below():
+    z = rough_terrain(50, 60, seed=5)
+    dx = np.full(50, 30.0)
+    dy = np.full(50, 25.0)
+    for az in (10, 100, 230):
+        vr, vc, mg = march_directions(dx, dy, az)
+        ex = np.empty(z.shape)
+        exact_horizon(z, vr, vc, mg, math.inf, z.max(), -1e9, 0, 50, 0, 60, ex)
+        errs = []
+        for step in (0.2, 0.05, 0.01):
+            mh = np.empty(z.shape)
+            march_horizon(z, vr, vc, mg, step, math.inf, z.max(), -1e9, 0, 50, 0, 60, mh)
+            assert np.all(mh <= ex + 1e-12)  # samples of the surface never exceed its maximum
+            errs.append(float(np.max(ex - mh)))
+        assert errs[0] > errs[1] > errs[2]
+        assert errs[2] < 0.2 * errs[0]  # first-order convergence
+
+
+@pytest.mark.parametrize("az", [0, 60, 100, 200, 300])
+def test_sweep_matches_exact_on_real_like_terrain(az):
+    z = rough_terrain(120, 140, seed=11, relief=500)
+    kw = dict(cellsize=(30.0, 30.0), azimuth=az, altitude=10, rays=10)
+    ex = demshade.shade(z, method="exact", **kw)
+    sw = demshade.shade(z, method="sweep", **kw)
+    off = np.abs(ex - sw) > 0.1 + 1e-6
+    assert off.mean() <= 0.002, off.mean()
+
+
+def test_analytic_disc_is_between_its_neighbouring_ray_counts():
+    z = rough_terrain(60, 60, seed=2)
+    kw = dict(cellsize=(20.0, 20.0), azimuth=200, altitude=8, method="exact")
+    a = demshade.shade(z, rays=None, **kw)
+    c = demshade.shade(z, rays=200, **kw)
+    assert np.nanmax(np.abs(a - c)) <= 1.0 / 200 + 1e-6
+    assert np.all((a >= 0) & (a <= 1))
+
+
+def test_nodata_never_blocks_and_stays_nodata():
+    z = np.zeros((30, 30))
+    z[10:20, 14:16] = np.nan  # a hole where a wall would be
+    kw = dict(cellsize=(10.0, 10.0), azimuth=90, altitude=10)
+    for m in ("reference", "march", "exact", "sweep"):
+        s = demshade.shade(z, method=m, **kw)
+        assert np.all(np.isnan(s[10:20, 14:16]))
+        assert np.all(s[~np.isnan(z)] == 1.0), m

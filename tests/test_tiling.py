@@ -1,0 +1,48 @@
+"""Tiles padded by scene-sized halos give exactly the untiled answer."""
+
+import numpy as np
+import pytest
+
+import demshade
+from demshade.tiling import halo_cells
+
+from conftest import rough_terrain
+
+
+@pytest.mark.parametrize("method", ["reference", "march", "exact", "sweep"])
+def test_tiled_equals_untiled_bit_for_bit(method):
+    z = rough_terrain(70, 90, seed=7, relief=400)
+    z[30:34, 40:47] = np.nan
+    step = 0.2 if method in ("reference", "march") else None
+    for az in (0, 45, 100, 200, 315):
+        kw = dict(cellsize=(30.0, 24.0), azimuth=az, altitude=12, rays=8, method=method,
+                  step=step)
+        whole = demshade.shade(z, tile_size=1000, workers=1, **kw)
+        for tile in (16, 23, 50):
+            tiled = demshade.shade(z, tile_size=tile, workers=2, **kw)
+            np.testing.assert_array_equal(whole, tiled, err_msg=f"az {az} tile {tile}")
+
+
+def test_tiled_equals_untiled_on_geographic_rows():
+    z = rough_terrain(60, 60, seed=9, relief=600)
+    lat = 40 + np.arange(60) * 0.01
+    dx = 0.001 * 111320 * np.cos(np.radians(lat))
+    dy = np.full(60, 0.001 * 110950)
+    for method in ("exact", "sweep"):
+        for az in (20, 110, 250):
+            kw = dict(cellsize=(dx, dy), azimuth=az, altitude=8, method=method)
+            whole = demshade.shade(z, tile_size=100, **kw)
+            tiled = demshade.shade(z, tile_size=17, **kw)
+            np.testing.assert_array_equal(whole, tiled)
+
+
+def test_halo_only_on_sides_facing_the_sun_and_sized_by_relief():
+    dx = np.full(10, 10.0)
+    top, bottom, left, right = halo_cells(100.0, 1.0, [45.0], dx, dx)  # sun to the NE
+    assert bottom == 0 and left == 0
+    assert top == right == 10
+    # more relief, longer reach; lower sun, longer reach
+    assert halo_cells(200.0, 1.0, [0.0], dx, dx)[0] == 22
+    assert halo_cells(100.0, 0.5, [0.0], dx, dx)[0] == 22
+    # maxsearch caps it
+    assert halo_cells(1e6, 0.01, [180.0], dx, dx, maxsearch=30)[1] == 32
