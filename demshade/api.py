@@ -89,6 +89,12 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
             method = "exact"  # the sweep cannot stop early
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if method == "sweep" and math.isfinite(ms):
+        raise InputError("the sweep method has unlimited reach; use --method exact, march "
+                         "or reference with --maxsearch")
+    if rays is None and method == "reference":
+        raise InputError("the reference method counts rays (no analytic disc): give rays >= 1 "
+                         "or another method")
     if step is None:
         step = DEFAULT_STEP
     if rays is not None and (isinstance(rays, bool) or not isinstance(rays, (int, np.integer))

@@ -79,9 +79,9 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
                   method=method, quality=quality, zscale=zscale, tile_size=tile_size,
                   workers=workers)
     try:
-        api.resolve_options(**kwargs)
         if analytic and method == "reference":
             raise InputError("--analytic needs --method march, exact or sweep")
+        api.resolve_options(**kwargs)
         creation = parse_creation_options(creation_options)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
