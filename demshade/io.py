@@ -200,3 +200,43 @@ def to_uint8(intensity: np.ndarray) -> np.ndarray:
     ok = ~np.isnan(intensity)
     out[ok] = np.rint(np.clip(intensity[ok], 0.0, 1.0) * 254.0).astype(np.uint8)
     return out
+
+
+def write_quicklook(path: str, intensity: np.ndarray, max_size: int = 2048):
+    """Write intensity 0..1 as a grey PNG/JPEG/WebP (by extension), nodata transparent.
+
+    Images larger than ``max_size`` on a side are downsampled (pillow's
+    LANCZOS); formats without alpha get nodata as black.
+    """
+    from PIL import Image
+
+    grey = np.where(np.isnan(intensity), 0, np.rint(np.clip(intensity, 0, 1) * 255))
+    alpha = np.where(np.isnan(intensity), 0, 255)
+    img = Image.fromarray(np.dstack([grey, alpha]).astype(np.uint8), mode="LA")
+    ext = os.path.splitext(path)[1].lower()
+    if ext in (".jpg", ".jpeg"):
+        img = img.convert("L")
+    scale = max(img.size) / max_size
+    if scale > 1:
+        img = img.resize((round(img.size[0] / scale), round(img.size[1] / scale)),
+                         Image.Resampling.LANCZOS)
+    parent = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=ext or ".png",
+                               dir=parent)
+    os.close(fd)
+    try:
+        img.save(tmp)
+        os.replace(tmp, path)
+    except (OSError, ValueError) as e:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise OutputError(f"{path}: cannot write the quicklook ({e}); use .png, .jpg or .webp")
+
+
+def read_intensity(path: str) -> np.ndarray:
+    """Band 1 of a shadow raster as float32 0..1 with NaN for nodata."""
+    with rasterio.open(path) as ds:
+        a = ds.read(1, masked=True)
+        if ds.dtypes[0] == "uint8":
+            return (a.astype("float32") / 254.0).filled(np.nan)
+        return a.astype("float32").filled(np.nan)

@@ -45,14 +45,16 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
               help="Tile edge, cells (each tile is padded by the halo its shadows need).")
 @click.option("--dtype", type=click.Choice(["float32", "uint8"]), default="float32",
               show_default=True, help="float32 0..1, or uint8 0..254 with 255 = nodata.")
+@click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
+              help="Also write a grey preview image (.png, .jpg, .webp; at most 2048 px).")
 @creation_opt
 @overwrite_opt
 @verbose_opt
 @quiet_opt
 @click.pass_context
 def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, quality, method,
-          maxsearch, step, zscale, band, workers, tile_size, dtype, creation_options, overwrite,
-          verbose, quiet):
+          maxsearch, step, zscale, band, workers, tile_size, dtype, quicklook, creation_options,
+          overwrite, verbose, quiet):
     """Cast soft shadows from the sun over DEM and write their intensity to OUTPUT.
 
     Each cell gets the fraction of the sun's disc it sees (1 = full sun, 0 =
@@ -63,7 +65,7 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
 
     \b
     Examples:
-      demshade shade dem.tif -o shadow.tif
+      demshade shade dem.tif -o shadow.tif --quicklook shadow.png
       demshade shade dem.tif -o dawn.tif --azimuth 90 --altitude 5
       demshade shade dem.tif -o s.tif --rays 32 --quality exact --overwrite
       demshade shade dem_ft.tif -o s.tif --zscale 0.3048 --dtype uint8 --co COMPRESS=LZW
@@ -115,6 +117,9 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
     finally:
         if bar is not None:
             bar.close()
+    if quicklook:
+        from ..io import read_intensity, write_quicklook
+        write_quicklook(quicklook, read_intensity(output))
     if verbose:
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)
 

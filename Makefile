@@ -1,0 +1,30 @@
+# Two commands do all the set-up on a fresh machine with Python 3 and pip:
+#   make demo   installs demshade in .venv and shades the bundled sample DEM
+#   make test   installs the test extras in .venv and runs the whole suite
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+
+$(BIN)/demshade: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $@
+
+install: $(BIN)/demshade
+
+demo: install
+	mkdir -p out
+	$(BIN)/demshade shade sample_data/jacksboro_srtm3.tif -o out/jacksboro_shadow.tif \
+		--quicklook out/jacksboro_shadow.png \
+		--azimuth 315 --altitude 20 --overwrite -v
+
+test: install
+	$(BIN)/python -m pytest -q
+
+bench: install
+	$(BIN)/python -m pip install --quiet -e ".[bench]"
+	$(BIN)/python bench/accuracy.py
+	$(BIN)/python bench/speed.py
+
+.PHONY: install demo test bench
