@@ -28,7 +28,8 @@ import numpy as np
 
 from .errors import InputError
 from .kernels.intensity import count_lit_rays, disc_lit_fraction
-from .kernels.raymarch import exact_horizon, march_horizon, raymarch_shade
+from .kernels.raymarch import (exact_horizon, exact_horizon_uniform, march_horizon,
+                               raymarch_shade)
 from .kernels.sweep import sweep_horizon
 from .paths import march_directions, plan_sweep
 from .sun import Sun
@@ -99,6 +100,8 @@ class ShadowModel:
         else:
             self.azimuths = self.sun.azimuths()
         self._dirs = {az: march_directions(self.dx_row, self.dy_row, az) for az in self.azimuths}
+        self._uniform = bool(np.all(self.dx_row == self.dx_row[0])
+                             and np.all(self.dy_row == self.dy_row[0]))
         self._sweeps = {}
         if self.method == "sweep":
             self._sweeps = {az: plan_sweep(self.dx_row, self.dy_row, az, self.ncols)
@@ -116,14 +119,12 @@ class ShadowModel:
                           r0, r1, c0, c1, out)
             return out
         if self.method == "exact":
-            exact_horizon(z, vr, vc, mg, self.maxsearch, self.zmax, self.tan_low, r0, r1, c0,
-                          c1, out)
+            self._exact(z, vr, vc, mg, self.maxsearch, tile, out)
             return out
         g = self._sweeps[az]
         # near field: exact over the first ``near`` rows (columns) toward the sun
         v = np.abs(vc if g.transpose else vr)
-        exact_horizon(z, vr, vc, mg, self.near / max(float(v.min()), 1e-12), self.zmax,
-                      self.tan_low, r0, r1, c0, c1, out)
+        self._exact(z, vr, vc, mg, self.near / max(float(v.min()), 1e-12), tile, out)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
@@ -134,6 +135,14 @@ class ShadowModel:
         full = np.empty_like(z)
         g.orient(full)[...] = ho
         return np.maximum(out, full[r0:r1, c0:c1])
+
+    def _exact(self, z, vr, vc, mg, reach, tile, out):
+        r0, r1, c0, c1 = tile.core_in_read
+        if self._uniform:
+            exact_horizon_uniform(z, float(vr[0]), float(vc[0]), float(mg[0]), reach, self.zmax,
+                                  self.tan_low, r0, r1, c0, c1, out)
+        else:
+            exact_horizon(z, vr, vc, mg, reach, self.zmax, self.tan_low, r0, r1, c0, c1, out)
 
     # -- one tile -----------------------------------------------------------------
     def shade_tile(self, z: np.ndarray, tile: Tile) -> np.ndarray:

@@ -7,8 +7,8 @@ relative to the starting cell, so the samples a cell sees do not depend on
 where its tile starts: tiled and untiled runs are bit-identical.
 
 Elevations are metres, float64, NaN = nodata. The surface between cell
-centres is bilinear over the valid corners (weights renormalised); a sample
-with no valid corner never blocks a ray. A path ends where it leaves the cell
+centres is bilinear; a patch with a nodata corner is not part of it, so
+nodata never blocks a ray. A path ends where it leaves the cell
 centres' extent, after ``maxsearch`` grid units, or once it is so high above
 the start that nothing (``zmax``, the highest elevation anywhere) can block it.
 
@@ -28,39 +28,27 @@ from numba import njit
 def bilinear(z, r, fr, c, fc):
     """Bilinear height at row ``r + fr``, column ``c + fc`` (``0 <= f < 1``).
 
-    NaN corners are skipped and the remaining weights renormalised; returns
-    NaN when no valid corner carries weight.
+    NaN when any corner that carries weight is nodata: the surface exists
+    only over patches with valid corners, so nodata never blocks a ray.
     """
     rows, cols = z.shape
     r1 = r + 1 if r + 1 < rows else r
     c1 = c + 1 if c + 1 < cols else c
-    w00 = (1.0 - fr) * (1.0 - fc)
-    w01 = (1.0 - fr) * fc
-    w10 = fr * (1.0 - fc)
-    w11 = fr * fc
     z00 = z[r, c]
-    z01 = z[r, c1]
+    if fc > 0.0:
+        z01 = z[r, c1]
+        a = z00 + fc * (z01 - z00)
+    else:
+        a = z00
+    if fr == 0.0:
+        return a
     z10 = z[r1, c]
-    z11 = z[r1, c1]
-    if z00 == z00 and z01 == z01 and z10 == z10 and z11 == z11:
-        return w00 * z00 + w01 * z01 + w10 * z10 + w11 * z11
-    acc = 0.0
-    wsum = 0.0
-    if z00 == z00:
-        acc += w00 * z00
-        wsum += w00
-    if z01 == z01:
-        acc += w01 * z01
-        wsum += w01
-    if z10 == z10:
-        acc += w10 * z10
-        wsum += w10
-    if z11 == z11:
-        acc += w11 * z11
-        wsum += w11
-    if wsum <= 0.0:
-        return math.nan
-    return acc / wsum
+    if fc > 0.0:
+        z11 = z[r1, c1]
+        b = z10 + fc * (z11 - z10)
+    else:
+        b = z10
+    return a + fr * (b - a)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -240,6 +228,31 @@ def _ratio_max(P, Q, R, z0, s_a, s_b, best):
     return best
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _patch(z, ri, ci, r1, c1, u0, w0, ur, uc):
+    """Bilinear coefficients ``h = z00 + b u + c w + d u w`` of one patch.
+
+    Returns ``(ok, z00, b, c, d)``; ``ok`` is False when a corner that the
+    segment (start ``(u0, w0)``, direction ``(ur, uc)``) gives weight is
+    nodata. A segment running along the patch's first row or column line
+    only needs the corners on that line.
+    """
+    need_r = not (ur == 0.0 and u0 == 0.0)
+    need_c = not (uc == 0.0 and w0 == 0.0)
+    z00 = z[ri, ci]
+    b = 0.0
+    c = 0.0
+    d = 0.0
+    if need_r:
+        b = z[r1, ci] - z00
+    if need_c:
+        c = z[ri, c1] - z00
+    if need_r and need_c:
+        d = z[r1, c1] - z00 - b - c
+    ok = z00 == z00 and b == b and c == c and d == d
+    return ok, z00, b, c, d
+
+
 @njit(cache=True, nogil=True)
 def exact_horizon(z, vr, vc, mg, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
     """Exact horizon over the bilinear surface, one patch at a time (no step).
@@ -250,8 +263,8 @@ def exact_horizon(z, vr, vc, mg, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
     form (endpoints and the stationary point ``s* = sqrt((P - z0) / R)``). This
     is the limit of :func:`march_horizon` as ``step -> 0``. The direction is
     re-read at every patch from the per-row ``vr, vc, mg`` (curved paths on
-    geographic grids). Patches with a nodata corner are sampled at their ends
-    and middle with the renormalised :func:`bilinear`. Arguments and result as
+    geographic grids). Patches with a nodata corner are not part of the
+    surface (see :func:`bilinear`). Arguments and result as
     :func:`march_horizon`; ``maxsearch`` is in grid units.
     """
     rows, cols = z.shape
@@ -309,43 +322,18 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
             break  # the segment leaves the extent of cell centres
         s_a = s
         s_b = s + m * L
-        z00 = z[ri, ci]
-        z01 = z[ri, c1_]
-        z10 = z[r1_, ci]
-        z11 = z[r1_, c1_]
-        if L > 0.0:
-            if z00 == z00 and z01 == z01 and z10 == z10 and z11 == z11:
-                u0 = dr - pr
-                w0 = dc - pc
-                a = z00
-                b = z10 - z00
-                c = z01 - z00
-                d = z00 - z01 - z10 + z11
-                A = a + b * u0 + c * w0 + d * u0 * w0
-                B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
-                C = d * ur * uc
-                # h as a quadratic in ground distance s: tau = (s - s_a) / m
-                R = C / (m * m)
-                Q = B / m - 2.0 * R * s_a
-                P = A - (B / m) * s_a + R * s_a * s_a
-                best = _ratio_max(P, Q, R, z0, s_a, s_b, best)
-            else:  # a nodata corner: sample the middle and the end of the segment
-                for frac in (0.5, 1.0):
-                    tt = L * frac
-                    sr = dr + tt * ur
-                    sc = dc + tt * uc
-                    fr_ = math.floor(sr)
-                    fc_ = math.floor(sc)
-                    rr = i + int(fr_)
-                    cc = j + int(fc_)
-                    if rr < 0 or cc < 0 or rr >= rows or cc >= cols:
-                        continue
-                    h = bilinear(z, rr, sr - fr_, cc, sc - fc_)
-                    ss = s + m * tt
-                    if h == h:
-                        v = (h - z0) / ss
-                        if v > best:
-                            best = v
+        u0 = dr - pr
+        w0 = dc - pc
+        ok, z00, b, c, d = _patch(z, ri, ci, r1_, c1_, u0, w0, ur, uc)
+        if L > 0.0 and ok:
+            A = z00 + b * u0 + c * w0 + d * u0 * w0
+            B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
+            C = d * ur * uc
+            # h as a quadratic in ground distance s: tau = (s - s_a) / m
+            R = C / (m * m)
+            Q = B / m - 2.0 * R * s_a
+            P = A - (B / m) * s_a + R * s_a * s_a
+            best = _ratio_max(P, Q, R, z0, s_a, s_b, best)
         dr += L * ur
         dc += L * uc
         s = s_b
@@ -353,3 +341,80 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
         if s > 0.0 and head / s <= best:
             break
     return best
+
+
+@njit(cache=True, nogil=True)
+def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
+    """:func:`exact_horizon` for grids whose cell size is the same in every row.
+
+    The direction ``(ur, uc)`` (unit, grid units) and ``m`` (ground metres
+    per grid unit) are then constant along every path, so the patch walk is
+    an incremental DDA: the distance to the next row and column line grows by
+    ``1 / |ur|`` and ``1 / |uc|``, and positions are computed from the path
+    parameter directly (no accumulated rounding). Same results as
+    :func:`exact_horizon` up to rounding.
+    """
+    rows, cols = z.shape
+    sr = 1 if ur > 0.0 else (-1 if ur < 0.0 else 0)
+    sc = 1 if uc > 0.0 else (-1 if uc < 0.0 else 0)
+    d_r = 1.0 / abs(ur) if sr != 0 else math.inf
+    d_c = 1.0 / abs(uc) if sc != 0 else math.inf
+    p_r0 = -1 if sr < 0 else 0  # patch offset of the first segment
+    p_c0 = -1 if sc < 0 else 0
+    m2 = m * m
+    for i in range(r0, r1):
+        for j in range(c0, c1):
+            z0 = z[i, j]
+            if z0 != z0:
+                out[i - r0, j - c0] = np.nan
+                continue
+            head = zmax - z0
+            best = t_floor
+            t = 0.0
+            t_r = d_r
+            t_c = d_c
+            pr = p_r0
+            pc = p_c0
+            while t < maxsearch:
+                ri = i + pr
+                ci = j + pc
+                if ri < 0 or ci < 0 or ri >= rows or ci >= cols:
+                    break
+                r1_ = ri + 1
+                c1_ = ci + 1
+                if r1_ >= rows:
+                    if sr != 0:
+                        break
+                    r1_ = ri
+                if c1_ >= cols:
+                    if sc != 0:
+                        break
+                    c1_ = ci
+                t_end = t_r if t_r < t_c else t_c
+                if t_end > maxsearch:
+                    t_end = maxsearch
+                s_a = m * t
+                s_b = m * t_end
+                u0 = t * ur - pr
+                w0 = t * uc - pc
+                ok, z00, b, c, d = _patch(z, ri, ci, r1_, c1_, u0, w0, ur, uc)
+                if ok:
+                    A = z00 + b * u0 + c * w0 + d * u0 * w0
+                    B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
+                    R = d * ur * uc / m2
+                    Q = B / m - 2.0 * R * s_a
+                    P = A - (B / m) * s_a + R * s_a * s_a
+                    best = _ratio_max(P, Q, R, z0, s_a, s_b, best)
+                if head <= best * s_b:
+                    break  # nothing further can raise the horizon
+                t = t_end
+                if t_r <= t_c:
+                    if t_r == t_c:
+                        pc += sc
+                        t_c += d_c
+                    pr += sr
+                    t_r += d_r
+                else:
+                    pc += sc
+                    t_c += d_c
+            out[i - r0, j - c0] = best

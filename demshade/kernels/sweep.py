@@ -134,12 +134,8 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                 zb = z[r, k + 1]
                 if za == za and zb == zb:
                     hs = za + f * (zb - za)
-                elif za == za:
-                    hs = za
-                elif zb == zb:
-                    hs = zb
                 else:
-                    continue
+                    continue  # nodata never blocks
             else:
                 if za != za:
                     continue
