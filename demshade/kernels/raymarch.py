@@ -229,28 +229,22 @@ def _ratio_max(P, Q, R, z0, s_a, s_b, best):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _patch(z, ri, ci, r1, c1, u0, w0, ur, uc):
+def _patch(z00, z01, z10, z11, u0, w0, ur, uc):
     """Bilinear coefficients ``h = z00 + b u + c w + d u w`` of one patch.
 
-    Returns ``(ok, z00, b, c, d)``; ``ok`` is False when a corner that the
-    segment (start ``(u0, w0)``, direction ``(ur, uc)``) gives weight is
-    nodata. A segment running along the patch's first row or column line
-    only needs the corners on that line.
+    Returns ``(ok, b, c, d)``; ``ok`` is False when a corner that the segment
+    (start ``(u0, w0)``, direction ``(ur, uc)``) gives weight is nodata. A
+    segment running along the patch's first row or column line only needs
+    the corners on that line. Scalar arguments only: an array argument would
+    cost reference counting on every call.
     """
     need_r = not (ur == 0.0 and u0 == 0.0)
     need_c = not (uc == 0.0 and w0 == 0.0)
-    z00 = z[ri, ci]
-    b = 0.0
-    c = 0.0
-    d = 0.0
-    if need_r:
-        b = z[r1, ci] - z00
-    if need_c:
-        c = z[ri, c1] - z00
-    if need_r and need_c:
-        d = z[r1, c1] - z00 - b - c
+    b = z10 - z00 if need_r else 0.0
+    c = z01 - z00 if need_c else 0.0
+    d = z11 - z00 - b - c if (need_r and need_c) else 0.0
     ok = z00 == z00 and b == b and c == c and d == d
-    return ok, z00, b, c, d
+    return ok, b, c, d
 
 
 @njit(cache=True, nogil=True)
@@ -324,7 +318,8 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
         s_b = s + m * L
         u0 = dr - pr
         w0 = dc - pc
-        ok, z00, b, c, d = _patch(z, ri, ci, r1_, c1_, u0, w0, ur, uc)
+        z00 = z[ri, ci]
+        ok, b, c, d = _patch(z00, z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0, ur, uc)
         if L > 0.0 and ok:
             A = z00 + b * u0 + c * w0 + d * u0 * w0
             B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
@@ -397,7 +392,8 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, t_floor, r0, r1, c0, c1
                 s_b = m * t_end
                 u0 = t * ur - pr
                 w0 = t * uc - pc
-                ok, z00, b, c, d = _patch(z, ri, ci, r1_, c1_, u0, w0, ur, uc)
+                z00 = z[ri, ci]
+                ok, b, c, d = _patch(z00, z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0, ur, uc)
                 if ok:
                     A = z00 + b * u0 + c * w0 + d * u0 * w0
                     B = b * ur + c * uc + d * (u0 * uc + w0 * ur)

@@ -25,21 +25,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _hull_tangent(sD, sH, top, Dq, hq):
-    """Largest slope from ``(Dq, hq)`` to the hull on the stack; -inf if empty."""
-    if top < 0:
-        return -math.inf
-    i = top
-    best = (sH[i] - hq) / (Dq - sD[i])
-    while i > 0:
-        cand = (sH[i - 1] - hq) / (Dq - sD[i - 1])
-        if cand >= best:
-            best = cand
-            i -= 1
-        else:
-            break
-    return best
+BLOCK = 64  # sweep lines advanced together
 
 
 @njit(cache=True, nogil=True)
@@ -77,71 +63,99 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
             fmin = Fi[r]
         if Fi[r] > fmax:
             fmax = Fi[r]
-    sD = np.empty(rows)
-    sH = np.empty(rows)
-    qD = np.empty(near)  # samples waiting to join the hull (ring buffer)
-    qH = np.empty(near)
-    for b in range(-fmax - 1, cols - fmin):
-        top = -1
-        dline = 0.0
-        for q in range(near):
-            qH[q] = np.nan
+    # Lines advance together in blocks, row by row, so that the cells and
+    # samples of neighbouring lines are neighbours in memory.
+    nblk = BLOCK
+    sD = np.empty((nblk, rows))  # each line's hull (a stack)
+    sH = np.empty((nblk, rows))
+    tops = np.empty(nblk, dtype=np.int64)
+    dls = np.empty(nblk)
+    qD = np.empty((nblk, near))  # samples waiting ``near`` rows to join the hull
+    qH = np.empty((nblk, near))
+    b_first = -fmax - 1
+    b_last = cols - fmin - 1
+    for b0 in range(b_first, b_last + 1, nblk):
+        nb = min(nblk, b_last + 1 - b0)
+        for l in range(nb):
+            tops[l] = -1
+            dls[l] = 0.0
+            for q in range(near):
+                qH[l, q] = np.nan
         for r in range(rows):
-            k = b + Fi[r]
             f = Ff[r]
-            if per_line:
-                if r > 0:
-                    p = k + f
-                    pc = 0 if p < 0 else (cols - 1 if p > cols - 1 else int(p))
-                    dline += ell[pc]
-                Dr = dline
-            else:
-                Dr = D[r]
-            # the sample of row r - near joins the hull
+            fi = Fi[r]
             slot = r % near
-            hs = qH[slot]
-            qH[slot] = np.nan
-            if hs == hs:
-                Ds = qD[slot]
-                while top >= 1:
-                    s_top = (sH[top] - hs) / (Ds - sD[top])
-                    s_prev = (sH[top - 1] - hs) / (Ds - sD[top - 1])
-                    if s_prev >= s_top:
-                        top -= 1
-                    else:
-                        break
-                top += 1
-                sD[top] = Ds
-                sH[top] = hs
-            if k < -1 or k >= cols:
-                continue
-            # the two cells this line passes between query its hull
-            if k >= 0:
-                zc = z[r, k]
-                if zc == zc:
-                    h = _hull_tangent(sD, sH, top, Dr, zc)
-                    out[r, k] += (1.0 - f) * (h - t_floor if h > t_floor else 0.0)
-            if f > 0.0 and k + 1 < cols:
-                zc = z[r, k + 1]
-                if zc == zc:
-                    h = _hull_tangent(sD, sH, top, Dr, zc)
-                    out[r, k + 1] += f * (h - t_floor if h > t_floor else 0.0)
-            # the line's own sample waits ``near`` rows before it joins the hull
-            if k < 0 or (f > 0.0 and k + 1 >= cols):
-                continue
-            za = z[r, k]
-            if f > 0.0:
-                zb = z[r, k + 1]
-                if za == za and zb == zb:
-                    hs = za + f * (zb - za)
-                else:
-                    continue  # nodata never blocks
-            else:
-                if za != za:
+            Dr = D[r]
+            for l in range(nb):
+                k = b0 + l + fi
+                if per_line:
+                    if r > 0:
+                        p = k + f
+                        pc = 0 if p < 0 else (cols - 1 if p > cols - 1 else int(p))
+                        dls[l] += ell[pc]
+                    Dr = dls[l]
+                top = tops[l]
+                # the sample of row r - near joins the hull
+                hs = qH[l, slot]
+                if hs == hs:
+                    qH[l, slot] = np.nan
+                    Ds = qD[l, slot]
+                    while top >= 1:
+                        # pop the top while it lies on or under the chord to the one below
+                        if ((sH[l, top - 1] - hs) * (Ds - sD[l, top])
+                                >= (sH[l, top] - hs) * (Ds - sD[l, top - 1])):
+                            top -= 1
+                        else:
+                            break
+                    top += 1
+                    sD[l, top] = Ds
+                    sH[l, top] = hs
+                    tops[l] = top
+                if k < -1 or k >= cols:
                     continue
-                hs = za
-            qD[slot] = Dr
-            qH[slot] = hs
+                # the two cells this line passes between query its hull: the
+                # tangent from (Dr, zc), walking down from the top while the
+                # slope rises (cross-multiplied: all Dr - sD are positive)
+                if top >= 0:
+                    for side in range(2):
+                        kk = k + side
+                        w = (1.0 - f) if side == 0 else f
+                        if kk < 0 or kk >= cols or w == 0.0:
+                            continue
+                        zc = z[r, kk]
+                        if zc != zc:
+                            continue
+                        i = top
+                        num = sH[l, i] - zc
+                        den = Dr - sD[l, i]
+                        while i > 0:
+                            n2 = sH[l, i - 1] - zc
+                            d2 = Dr - sD[l, i - 1]
+                            if n2 * den >= num * d2:
+                                num = n2
+                                den = d2
+                                i -= 1
+                            else:
+                                break
+                        h = num / den
+                        if h > t_floor:
+                            out[r, kk] += w * (h - t_floor)
+                # the line's own sample waits ``near`` rows before it joins the hull
+                if k < 0 or (f > 0.0 and k + 1 >= cols):
+                    continue
+                za = z[r, k]
+                if f > 0.0:
+                    zb = z[r, k + 1]
+                    if za == za and zb == zb:
+                        hs = za + f * (zb - za)
+                    else:
+                        continue  # nodata never blocks
+                else:
+                    if za != za:
+                        continue
+                    hs = za
+                qD[l, slot] = Dr
+                qH[l, slot] = hs
     # interpolated excess over the floor: no excess gives exactly ``t_floor``
     for r in range(rows):
         for c in range(cols):
