@@ -26,9 +26,9 @@ DEFAULT_TILE = 512
 #: Quality presets: the method and, for the sweep, how many rows next to each
 #: cell are traced exactly (see README "Accuracy" for what each costs and errs).
 QUALITY = {
-    "draft": {"method": "sweep", "near": 8},
-    "default": {"method": "sweep", "near": 64},
-    "exact": {"method": "exact", "near": 64},
+    "draft": {"method": "sweep", "near": 2},
+    "default": {"method": "sweep", "near": 8},
+    "exact": {"method": "exact", "near": 8},
 }
 #: Default march step in grid units (see README: step convergence).
 DEFAULT_STEP = 0.05

@@ -8,15 +8,17 @@ O(1) per point, with unlimited reach.
 
 The raster is given *oriented* (see :class:`demshade.paths.SweepGeometry`):
 the sun lies toward row 0 and line ``b`` crosses row ``r`` at column
-``b + Fi[r] + Ff[r]``. In each row, a line's sample is the linear (bilinear on
-a row) interpolation between its two neighbouring cells, and the two cells it
-passes between query the line's hull with their *own* elevation. A cell's
-horizon is the distance-weighted mean of the two lines passing either side of
-it (the lines are one column apart, so the weights are ``1 - Ff`` and
-``Ff``). Rows are the only sample points and a cell's far field is
-interpolated between two lines: that is the method's approximation, so the
-nearest ``near`` rows are left to the exact per-patch march, where it would
-hurt most (measured in ``bench/accuracy.py``).
+``b + Fi[r] + Ff[r]``. In each row a line's sample is the linear (bilinear on
+a row) interpolation between its two neighbouring cells. Each cell lies
+between two lines, and queries both hulls with its own elevation. Rather
+than interpolating the two lines' horizons (a convex combination of maxima,
+which overestimates), the row of each line's tangent vertex is read on the
+cell's *own* path, a true sample of the cell's profile, and the larger of
+the two slopes is kept. The result is never above the true horizon; it
+misses a far-field maximum only where neither neighbouring line finds it.
+The nearest ``near`` rows are left to the exact per-patch trace (the
+caller's), where sampling at rows only would hurt most. Errors are measured
+in ``bench/accuracy.py``.
 """
 
 import math
@@ -53,7 +55,7 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
         Result; NaN where ``z`` is NaN.
     """
     rows, cols = z.shape
-    out[:, :] = 0.0
+    out[:, :] = t_floor
     if rows == 0 or cols == 0:
         return
     fmin = Fi[0]
@@ -66,12 +68,14 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
     # Lines advance together in blocks, row by row, so that the cells and
     # samples of neighbouring lines are neighbours in memory.
     nblk = BLOCK
-    sD = np.empty((nblk, rows))  # each line's hull (a stack)
+    sD = np.empty((nblk, rows))  # each line's hull (a stack): distance, height, row
     sH = np.empty((nblk, rows))
+    sR = np.empty((nblk, rows), dtype=np.int64)
     tops = np.empty(nblk, dtype=np.int64)
     dls = np.empty(nblk)
     qD = np.empty((nblk, near))  # samples waiting ``near`` rows to join the hull
     qH = np.empty((nblk, near))
+    qR = np.empty((nblk, near), dtype=np.int64)
     b_first = -fmax - 1
     b_last = cols - fmin - 1
     for b0 in range(b_first, b_last + 1, nblk):
@@ -110,6 +114,7 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                     top += 1
                     sD[l, top] = Ds
                     sH[l, top] = hs
+                    sR[l, top] = qR[l, slot]
                     tops[l] = top
                 if k < -1 or k >= cols:
                     continue
@@ -119,8 +124,7 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                 if top >= 0:
                     for side in range(2):
                         kk = k + side
-                        w = (1.0 - f) if side == 0 else f
-                        if kk < 0 or kk >= cols or w == 0.0:
+                        if kk < 0 or kk >= cols or (side == 1 and f == 0.0):
                             continue
                         zc = z[r, kk]
                         if zc != zc:
@@ -137,9 +141,24 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                                 i -= 1
                             else:
                                 break
-                        h = num / den
-                        if h > t_floor:
-                            out[r, kk] += w * (h - t_floor)
+                        # the tangent row of this line, read on the cell's own
+                        # path: a true sample of its profile (never too high)
+                        rt = sR[l, i]
+                        p = (kk - fi) + (Fi[rt] + (Ff[rt] - f))
+                        pi = math.floor(p)
+                        c0 = int(pi)
+                        fr = p - pi
+                        if c0 < 0 or c0 >= cols or (fr > 0.0 and c0 + 1 >= cols):
+                            continue
+                        ha = z[rt, c0]
+                        if fr > 0.0:
+                            hb = z[rt, c0 + 1]
+                            ha = ha + fr * (hb - ha)
+                        if ha != ha:
+                            continue
+                        h = (ha - zc) / den
+                        if h > out[r, kk]:
+                            out[r, kk] = h
                 # the line's own sample waits ``near`` rows before it joins the hull
                 if k < 0 or (f > 0.0 and k + 1 >= cols):
                     continue
@@ -156,10 +175,8 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                     hs = za
                 qD[l, slot] = Dr
                 qH[l, slot] = hs
-    # interpolated excess over the floor: no excess gives exactly ``t_floor``
+                qR[l, slot] = r
     for r in range(rows):
         for c in range(cols):
             if z[r, c] != z[r, c]:
                 out[r, c] = np.nan
-            else:
-                out[r, c] += t_floor
