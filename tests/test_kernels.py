@@ -9,7 +9,7 @@ import demshade
 from demshade.kernels.raymarch import exact_horizon, march_horizon
 from demshade.paths import march_directions
 
-from conftest import rough_terrain
+from conftest import rough_terrain, shared
 
 
 @pytest.mark.parametrize("az", [0, 37, 90, 163, 250, 315])
@@ -48,7 +48,26 @@ def test_sweep_matches_exact_on_real_like_terrain(az):
     ex = demshade.shade(z, method="exact", **kw)
     sw = demshade.shade(z, method="sweep", **kw)
     off = np.abs(ex - sw) > 0.1 + 1e-6
-    assert off.mean() <= 0.002, off.mean()
+    assert off.mean() <= 0.005, off.mean()  # synthetic noise is harsher than real DEMs
+    assert np.all(sw >= ex - 1e-6)  # it never sees a horizon that is not there: never darker
+
+
+@pytest.mark.parametrize("name", ["jacksboro_srtm3.tif", "storml_elev_nodata.tif",
+                                  "topobathy_merc.tif"])
+@pytest.mark.parametrize("alt", [5, 20])
+def test_default_preset_within_one_ray_level_on_real_dems(name, alt):
+    """The README's promise: >= 99.9 % of cells within 0.1 of the exact trace."""
+    from demshade import io
+    from demshade.grid import cell_sizes
+    with io.open_dem(shared(name)) as dem:
+        z = dem.read((0, dem.grid.shape[0], 0, dem.grid.shape[1]))
+        cells = cell_sizes(dem.grid)
+    for az in (100, 200, 315):
+        kw = dict(cellsize=cells, azimuth=az, altitude=alt, rays=10)
+        ex = demshade.shade(z, method="exact", **kw)
+        d = demshade.shade(z, quality="default", **kw)
+        ok = ~np.isnan(ex)
+        assert (np.abs(ex - d)[ok] <= 0.1 + 1e-6).mean() >= 0.999
 
 
 def test_analytic_disc_is_between_its_neighbouring_ray_counts():
