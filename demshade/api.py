@@ -26,9 +26,9 @@ DEFAULT_TILE = 512
 #: Quality presets: the method and, for the sweep, how many rows next to each
 #: cell are traced exactly (see README "Accuracy" for what each costs and errs).
 QUALITY = {
-    "draft": {"method": "sweep", "near": 2},
-    "default": {"method": "sweep", "near": 8},
-    "exact": {"method": "exact", "near": 8},
+    "draft": {"method": "sweep", "near": 4, "passes": 1},
+    "default": {"method": "sweep", "near": 24, "passes": 2},
+    "exact": {"method": "exact", "near": 24, "passes": 2},
 }
 #: Default march step in grid units (see README: step convergence).
 DEFAULT_STEP = 0.05
@@ -46,13 +46,14 @@ class Options:
     zscale: float
     tile_size: int
     workers: int
-    near: int = 8
+    near: int = 24
+    passes: int = 2
 
     def describe(self) -> dict:
         return {"azimuth": self.sun.azimuth, "altitude": self.sun.altitude,
                 "sun_diameter": self.sun.sun_diameter, "method": self.method,
                 "rays": self.rays if self.rays is not None else "analytic",
-                "step": self.step, "maxsearch": None if math.isinf(self.maxsearch) else
+                "step": self.step, "near": self.near, "passes": self.passes, "maxsearch": None if math.isinf(self.maxsearch) else
                 self.maxsearch, "zscale": self.zscale}
 
 
@@ -111,7 +112,8 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}")
     return Options(sun, method, None if rays is None else int(rays), float(step), ms,
-                   float(zscale), int(tile_size), int(workers), int(preset["near"]))
+                   float(zscale), int(tile_size), int(workers), int(preset["near"]),
+                   int(preset["passes"]))
 
 
 def _cellsizes_from_arg(cellsize, rows) -> CellSizes:
@@ -132,7 +134,7 @@ def _cellsizes_from_arg(cellsize, rows) -> CellSizes:
 def _plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
     model = ShadowModel(opts.sun, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
                         rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch,
-                        near=opts.near)
+                        near=opts.near, passes=opts.passes)
     tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
                        cells.dx, cells.dy, opts.maxsearch)
     return model, tiles

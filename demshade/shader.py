@@ -62,6 +62,8 @@ class ShadowModel:
         Longest path in grid units (``inf`` = unlimited).
     near : int
         Rows next to each cell traced exactly by the ``sweep`` method.
+    passes : int
+        Sweep passes, each with its lines shifted by ``1 / passes`` column.
     """
 
     sun: Sun
@@ -74,6 +76,7 @@ class ShadowModel:
     step: float = 0.25
     maxsearch: float = math.inf
     near: int = 8
+    passes: int = 1
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -129,11 +132,18 @@ class ShadowModel:
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
         ho = np.empty_like(zo)
+        best = None
         ell = g.ell[rr] if g.per_line else g.ell
-        sweep_horizon(zo, g.Fi[orr], g.Ff[orr], g.D[orr], ell, g.per_line, self.tan_low,
-                      self.near, ho)
+        for k in range(self.passes):
+            # each pass shifts the lines by k / passes of a column; every pass gives
+            # true samples of each cell's own profile, so their maximum is too
+            F = g.Fi[orr] + (g.Ff[orr] + k / self.passes)
+            Fi = np.floor(F)
+            sweep_horizon(zo, Fi.astype(np.int64), F - Fi, g.D[orr], ell, g.per_line,
+                          self.tan_low, self.near, ho)
+            best = ho.copy() if best is None else np.maximum(best, ho)
         full = np.empty_like(z)
-        g.orient(full)[...] = ho
+        g.orient(full)[...] = best
         return np.maximum(out, full[r0:r1, c0:c1])
 
     def _exact(self, z, vr, vc, mg, reach, tile, out):
