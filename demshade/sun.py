@@ -35,13 +35,22 @@ def sincosd(deg: float) -> tuple[float, float]:
 
     The angle is reduced to an octant first, so that ``sincosd(90 - x)`` is
     ``cosd, sind`` of ``x`` bit for bit. This keeps results symmetric under
-    90-degree rotations of the scene.
+    90-degree rotations of the scene. Angles within 1e-9 degrees of a
+    multiple of 90 are snapped to it.
     """
     d = math.fmod(deg, 360.0)
     if d < 0:
         d += 360.0
     q = int(d // 90.0)
     r = d - 90.0 * q  # in [0, 90)
+    # within 1e-9 deg of a cardinal direction is that direction: a sideways drift of
+    # 1e-11 cells per cell is no direction at all, but would make a path along the
+    # raster's last row or column count as leaving it
+    if r < 1e-9:
+        r = 0.0
+    elif 90.0 - r < 1e-9:
+        r = 0.0
+        q = (q + 1) % 4
     if r > 45.0:
         c0 = math.sin(math.radians(90.0 - r))
         s0 = math.cos(math.radians(90.0 - r))

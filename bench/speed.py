@@ -1,0 +1,137 @@
+"""Speed, cost exponent and peak memory on synthetic DEMs, against insolation.
+
+Each measurement runs in its own process (so peak RSS is its own): demshade
+shades a tiled GeoTIFF file to a GeoTIFF (the CLI's path: windowed reads and
+writes), soft shadows with unlimited reach, 10 rays, sun at azimuth 315,
+altitude 30. In the same run, the ``insolation`` package's ``shadows``
+(Corripio's scanning-line algorithm in Numba, hard shadows, the fastest peer
+measured here) shades the same DEM and sun from memory.
+
+    python bench/speed.py                 # 1000, 2000, 4000
+    python bench/speed.py 8000 10012      # bigger sizes
+    python bench/speed.py --reference     # adds the per-ray march, maxsearch 100, 2000^2
+"""
+
+import json
+import math
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+
+def fractal_dem(n, seed=0, relief=1500.0, beta=2.2):
+    """A seeded fBm-like terrain (spectral synthesis), metres, float32."""
+    rng = np.random.default_rng(seed)
+    ky = np.fft.fftfreq(n)[:, None]
+    kx = np.fft.rfftfreq(n)[None, :]
+    k = np.sqrt(kx * kx + ky * ky)
+    k[0, 0] = 1.0
+    spec = (rng.normal(size=k.shape) + 1j * rng.normal(size=k.shape)) / k ** (beta / 2 + 1)
+    spec[0, 0] = 0
+    z = np.fft.irfft2(spec, s=(n, n)).astype(np.float32)
+    z -= z.min()
+    z *= relief / z.max()
+    return z
+
+
+def write_dem(path, z, res=30.0):
+    import rasterio
+    from rasterio.transform import from_origin
+    with rasterio.open(path, "w", driver="GTiff", width=z.shape[1], height=z.shape[0], count=1,
+                       dtype="float32", crs="EPSG:32612", transform=from_origin(4e5, 5e6, res, res),
+                       tiled=True, blockxsize=256, blockysize=256, compress="DEFLATE") as ds:
+        ds.write(z, 1)
+
+
+CHILD = r'''
+import json, resource, sys, time, math
+import numpy as np
+job = json.loads(sys.argv[1])
+if job["kind"] == "demshade":
+    import demshade
+    demshade.shade(np.zeros((64, 64)), cellsize=(30, 30), quality=job["quality"])  # warm the JIT cache
+    t = time.perf_counter()
+    demshade.shade_file(job["src"], job["dst"], overwrite=True, quality=job["quality"],
+                        azimuth=315, altitude=30, rays=10)
+    dt = time.perf_counter() - t
+elif job["kind"] == "reference":
+    import rasterio, demshade
+    with rasterio.open(job["src"]) as ds:
+        z = ds.read(1).astype(float)
+    strip = z[1000:1000 + job["strip"]]  # a strip: the full raster would take hours
+    demshade.shade(np.zeros((16, 16)), cellsize=(30, 30), method="reference", maxsearch=5)
+    t = time.perf_counter()
+    demshade.shade(strip, cellsize=(30, 30), azimuth=315, altitude=30, rays=10,
+                   method="reference", maxsearch=100)
+    dt = (time.perf_counter() - t) * z.shape[0] / job["strip"]
+else:
+    import rasterio
+    from insolation import insolf
+    from insolation.shadows import shadows
+    with rasterio.open(job["src"]) as ds:
+        z = ds.read(1).astype(np.float64)
+    sv = insolf.normalvector(60.0, 315.0)  # zenith 60 = altitude 30
+    shadows(np.zeros((64, 64)), 30.0, sv)  # warm the JIT
+    t = time.perf_counter()
+    shadows(z, 30.0, sv)
+    dt = time.perf_counter() - t
+print(json.dumps({"seconds": dt, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+'''
+
+
+def run(job):
+    out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(job)], capture_output=True,
+                         text=True)
+    if out.returncode != 0:
+        return None, out.stderr.strip().splitlines()[-1] if out.stderr else "failed"
+    return json.loads(out.stdout.strip().splitlines()[-1]), None
+
+
+def main(argv):
+    sizes = [int(a) for a in argv if a.isdigit()] or [1000, 2000, 4000]
+    with_reference = "--reference" in argv
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            src = os.path.join(tmp, f"dem{n}.tif")
+            write_dem(src, fractal_dem(n))
+            ins, err = run({"kind": "insolation", "src": src})
+            for quality in ("draft", "default"):
+                res, err2 = run({"kind": "demshade", "quality": quality, "src": src,
+                                 "dst": os.path.join(tmp, "out.tif")})
+                rows.append((n, f"demshade {quality} (soft, 10 rays)", res, ins))
+            rows.append((n, "insolation shadows (hard)", ins, ins))
+            if with_reference and n == 2000:
+                ref, _ = run({"kind": "reference", "src": src, "strip": 20})
+                rows.append((n, "reference per-ray march, maxsearch 100 (extrapolated)", ref, ins))
+            os.unlink(src)
+            print(f"{n} done", file=sys.stderr, flush=True)
+    lines = ["| cells | method | seconds | ns per cell | peak RSS MB | time / insolation |",
+             "|---|---|---|---|---|---|"]
+    for n, label, res, ins in rows:
+        if res is None:
+            lines.append(f"| {n}^2 | {label} | failed | | | |")
+            continue
+        ratio = f"{res['seconds'] / ins['seconds']:.2f}" if ins else "n/a"
+        lines.append(f"| {n}^2 | {label} | {res['seconds']:.2f} | "
+                     f"{res['seconds'] / n / n * 1e9:.0f} | {res['rss_mb']:.0f} | {ratio} |")
+    for label in {r[1] for r in rows}:
+        pts = [(r[0] ** 2, r[2]["seconds"]) for r in rows if r[1] == label and r[2]]
+        if len(pts) >= 2:
+            x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+            lines.append(f"\ncost exponent of {label}: time ~ cells^{np.polyfit(x, y, 1)[0]:.2f}")
+    text = "\n".join(lines)
+    print(text)
+    (HERE / "results").mkdir(exist_ok=True)
+    (HERE / "results" / f"speed_{'_'.join(map(str, sizes))}.md").write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

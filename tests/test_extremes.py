@@ -1,0 +1,177 @@
+"""Numerical stability at the extremes, and invariants as property tests."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import demshade
+
+from conftest import rough_terrain
+
+ALL = ["reference", "march", "exact", "sweep"]
+
+
+def _shade(z, **kw):
+    kw.setdefault("cellsize", (30.0, 30.0))
+    if kw.get("method") in ("reference", "march"):
+        kw.setdefault("step", 0.1)
+    return demshade.shade(z, **kw)
+
+
+@pytest.mark.parametrize("method", ALL)
+def test_sun_near_the_horizon_reaches_the_whole_raster(method):
+    z = np.zeros((3, 400))
+    z[:, 0] = 1.0  # a 1 m bump at the far west edge
+    s = _shade(z, azimuth=270, altitude=0.01, sun_diameter=0.0, rays=1, method=method)
+    # tan(0.01 deg) * 399 cells * 30 m = 2.09 m > 1 m: nothing is shadowed ...
+    assert np.all(np.isfinite(s))
+    z[:, 0] = 3.0  # ... but a 3 m bump shadows every cell east of it
+    s = _shade(z, azimuth=270, altitude=0.01, sun_diameter=0.0, rays=1, method=method)
+    assert np.all(s[1, 1:] == 0.0)
+
+
+@pytest.mark.parametrize("method", ALL)
+def test_sun_below_and_on_the_horizon(method):
+    z = rough_terrain(20, 20, seed=1)
+    for alt in (-0.3, -10.0, -90.0):
+        s = _shade(z, altitude=alt, method=method)
+        np.testing.assert_array_equal(s, 0.0)
+    # a disc centred on the horizon: half of it is below, so a plain gets at most half
+    s = _shade(np.zeros((10, 10)), altitude=0.0, rays=10, method=method)
+    np.testing.assert_array_equal(s, 0.5)
+
+
+@pytest.mark.parametrize("method", ALL)
+def test_zenith_casts_no_shadow(method):
+    z = rough_terrain(30, 30, seed=2, relief=200)
+    s = _shade(z, altitude=90.0, method=method)
+    np.testing.assert_array_equal(s, 1.0)
+
+
+def test_disc_straddling_the_horizon_lights_only_its_upper_part():
+    z = np.zeros((5, 5))
+    s = demshade.shade(z, cellsize=(1, 1), altitude=0.1, sun_diameter=1.0, rays=None,
+                       method="exact")
+    from demshade.sun import disc_fraction_above
+    np.testing.assert_allclose(s, disc_fraction_above(0.0, 0.1, 1.0), atol=1e-6)
+
+
+@pytest.mark.parametrize("az", [-10, 350, 360, 0, 725, 5])
+def test_azimuth_wraps_to_the_same_result(az):
+    z = rough_terrain(30, 30, seed=4)
+    ref = demshade.shade(z, cellsize=(30, 30), azimuth=az % 360, altitude=10)
+    np.testing.assert_array_equal(demshade.shade(z, cellsize=(30, 30), azimuth=az,
+                                                 altitude=10), ref)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (7, 1), (2, 2)])
+@pytest.mark.parametrize("method", ALL)
+def test_tiny_rasters(shape, method):
+    z = np.arange(np.prod(shape), dtype=float).reshape(shape) * 50
+    for az in (0, 90, 200):
+        s = _shade(z, azimuth=az, altitude=10, method=method)
+        assert s.shape == shape and np.all(np.isfinite(s))
+        assert np.all((s >= 0) & (s <= 1))
+    assert _shade(np.array([[5.0]]), method=method)[0, 0] == 1.0
+
+
+def test_everest_on_half_metre_cells_and_bathymetry():
+    z = np.zeros((60, 60))
+    z[30, 30] = 8848.0
+    s = demshade.shade(z, cellsize=(0.5, 0.5), azimuth=270, altitude=89.9, sun_diameter=0.0,
+                       rays=1)
+    # shadow length 8848 / tan(89.9 deg) = 15.4 m = 31 cells, clipped by the raster edge
+    assert np.all(s[30, 31:] == 0.0) and np.all(np.isfinite(s))
+    b = rough_terrain(40, 40, seed=6) - 5000.0  # all below sea level
+    np.testing.assert_array_equal(
+        demshade.shade(b, cellsize=(30, 30), altitude=15),
+        demshade.shade(b + 5000.0, cellsize=(30, 30), altitude=15))
+
+
+def test_all_nodata_and_nan_inf():
+    s = demshade.shade(np.full((4, 4), np.nan), cellsize=(1, 1))
+    assert np.all(np.isnan(s))
+    z = rough_terrain(10, 10, seed=1)
+    z[2, 2] = np.inf
+    z[3, 3] = -np.inf
+    z[4, 4] = -9999
+    s = demshade.shade(z, cellsize=(30, 30), nodata=-9999)
+    assert np.isnan(s[2, 2]) and np.isnan(s[3, 3]) and np.isnan(s[4, 4])
+    assert np.all(np.isfinite(np.delete(s.ravel(), [22, 33, 44])))
+
+
+@pytest.mark.parametrize("dtype", ["int16", "uint16", "float32", "float64"])
+def test_integer_and_float_inputs_agree(dtype):
+    z = np.rint(rough_terrain(30, 30, seed=8, relief=2000)).astype(dtype)
+    ref = demshade.shade(z.astype("float64"), cellsize=(30, 30), altitude=10)
+    np.testing.assert_array_equal(demshade.shade(z, cellsize=(30, 30), altitude=10), ref)
+
+
+def test_huge_and_tiny_cells():
+    z = rough_terrain(30, 30, seed=3, relief=100)
+    for scale in (1e-3, 1e4):
+        s = demshade.shade(z * scale, cellsize=(30 * scale, 30 * scale), altitude=10)
+        np.testing.assert_array_equal(s, demshade.shade(z, cellsize=(30, 30), altitude=10))
+
+
+# -- invariants (property tests) -------------------------------------------------------
+
+terrain = st.builds(lambda seed, r, c, relief: rough_terrain(r, c, seed=seed, relief=relief),
+                    st.integers(0, 10_000), st.integers(2, 24), st.integers(2, 24),
+                    st.floats(1.0, 2000.0))
+azimuths = st.floats(0.0, 360.0)
+altitudes = st.floats(1.0, 80.0)
+methods = st.sampled_from(["exact", "sweep", "march"])
+SETTINGS = dict(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _a(z, method, **kw):
+    kw.setdefault("cellsize", (30.0, 30.0))
+    if method == "march":
+        kw["step"] = 0.2
+    return demshade.shade(z, method=method, rays=None, **kw)
+
+
+@settings(**SETTINGS)
+@given(terrain, azimuths, altitudes, methods, st.floats(-5000, 5000))
+def test_adding_a_constant_changes_nothing(z, az, alt, method, c):
+    np.testing.assert_allclose(_a(z + c, method, azimuth=az, altitude=alt),
+                               _a(z, method, azimuth=az, altitude=alt), atol=2e-4)
+
+
+@settings(**SETTINGS)
+@given(terrain, azimuths, altitudes, methods, st.floats(0.01, 100.0))
+def test_scaling_heights_and_cells_together_changes_nothing(z, az, alt, method, k):
+    np.testing.assert_allclose(_a(z * k, method, azimuth=az, altitude=alt,
+                                  cellsize=(30.0 * k, 30.0 * k)),
+                               _a(z, method, azimuth=az, altitude=alt), atol=2e-4)
+
+
+@settings(**SETTINGS)
+@given(terrain, azimuths, altitudes, methods)
+def test_rotating_the_dem_and_the_sun_rotates_the_result(z, az, alt, method):
+    # np.rot90 turns the scene 90 degrees counter-clockwise: north becomes west
+    rotated = _a(np.rot90(z), method, azimuth=(az - 90) % 360, altitude=alt)
+    np.testing.assert_allclose(rotated, np.rot90(_a(z, method, azimuth=az, altitude=alt)),
+                               atol=2e-4)
+
+
+@settings(**SETTINGS)
+@given(terrain, azimuths, st.floats(0.5, 60.0), st.floats(0.1, 29.0), methods)
+def test_light_never_decreases_as_the_sun_rises(z, az, alt, rise, method):
+    low = _a(z, method, azimuth=az, altitude=alt)
+    high = _a(z, method, azimuth=az, altitude=alt + rise)
+    assert np.all(high >= low - 1e-6)
+
+
+@settings(**SETTINGS)
+@given(terrain, azimuths, st.floats(2.0, 60.0), st.integers(1, 30),
+       st.sampled_from(["exact", "sweep", "reference"]))
+def test_tiled_equals_untiled_for_random_tile_sizes(z, az, alt, tile, method):
+    kw = dict(cellsize=(30.0, 20.0), azimuth=az, altitude=alt, method=method,
+              step=0.25 if method == "reference" else None)
+    np.testing.assert_array_equal(demshade.shade(z, tile_size=tile, **kw),
+                                  demshade.shade(z, tile_size=10_000, **kw))
