@@ -204,27 +204,28 @@ def march_horizon(z, vr, vc, mg, step, maxsearch, zmax, t_floor, r0, r1, c0, c1,
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _ratio_max(P, Q, R, z0, s_a, s_b, best):
-    """max(best, max over s in [s_a, s_b] of (P + Q s + R s^2 - z0) / s), s_a >= 0.
+def _ratio_max(P, Q, R, z0, s_a, s_b, best, start):
+    """max(best, max over s in [s_a, s_b] of g(s) = (P + Q s + R s^2 - z0) / s).
 
-    At ``s_a == 0`` the start node itself has ``P == z0`` and the ratio tends
-    to ``Q`` (the directional derivative).
+    ``start`` says whether ``g(s_a)`` must be evaluated: it need not be when
+    the previous patch ended at ``s_a`` (the surface is continuous). At
+    ``s_a == 0`` the start node has ``P == z0`` and ``g`` tends to ``Q``.
+    With ``k = P - z0``, ``g = k / s + Q + R s`` has an interior maximum only
+    when ``k < 0`` and ``R < 0``, at ``s* = sqrt(k / R)``, where
+    ``g = Q - 2 sqrt(k R)``: one division per patch, no more.
     """
     k = P - z0
-    g = k / s_a + Q + R * s_a if s_a > 0.0 else Q
-    if g > best:
-        best = g
+    if start:
+        g = k / s_a + Q + R * s_a if s_a > 0.0 else Q
+        if g > best:
+            best = g
     g = k / s_b + Q + R * s_b
     if g > best:
         best = g
-    if R != 0.0 and s_a > 0.0:
-        q = k / R
-        if q > 0.0:
-            s_star = math.sqrt(q)
-            if s_a < s_star < s_b:
-                g = k / s_star + Q + R * s_star
-                if g > best:
-                    best = g
+    if k < 0.0 and R < 0.0 and s_b * s_b * R < k < s_a * s_a * R:
+        g = Q - 2.0 * math.sqrt(k * R)
+        if g > best:
+            best = g
     return best
 
 
@@ -280,6 +281,7 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
     dc = 0.0
     s = 0.0  # ground metres so far
     g = 0.0  # grid units so far
+    prev_ok = False
     while g < maxsearch:
         ddr, ddc, dsm = path_step(vr, vc, mg, i, dr, 1.0)  # unit-step direction here
         ur = ddr
@@ -320,7 +322,8 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
         w0 = dc - pc
         z00 = z[ri, ci]
         ok, b, c, d = _patch(z00, z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0, ur, uc)
-        if L > 0.0 and ok:
+        ok = ok and L > 0.0
+        if ok:
             A = z00 + b * u0 + c * w0 + d * u0 * w0
             B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
             C = d * ur * uc
@@ -328,7 +331,8 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
             R = C / (m * m)
             Q = B / m - 2.0 * R * s_a
             P = A - (B / m) * s_a + R * s_a * s_a
-            best = _ratio_max(P, Q, R, z0, s_a, s_b, best)
+            best = _ratio_max(P, Q, R, z0, s_a, s_b, best, not prev_ok)
+        prev_ok = ok
         dr += L * ur
         dc += L * uc
         s = s_b
@@ -356,7 +360,8 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, t_floor, r0, r1, c0, c1
     d_c = 1.0 / abs(uc) if sc != 0 else math.inf
     p_r0 = -1 if sr < 0 else 0  # patch offset of the first segment
     p_c0 = -1 if sc < 0 else 0
-    m2 = m * m
+    inv_m = 1.0 / m
+    inv_m2 = inv_m * inv_m
     for i in range(r0, r1):
         for j in range(c0, c1):
             z0 = z[i, j]
@@ -370,6 +375,7 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, t_floor, r0, r1, c0, c1
             t_c = d_c
             pr = p_r0
             pc = p_c0
+            prev_ok = False
             while t < maxsearch:
                 ri = i + pr
                 ci = j + pc
@@ -397,10 +403,12 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, t_floor, r0, r1, c0, c1
                 if ok:
                     A = z00 + b * u0 + c * w0 + d * u0 * w0
                     B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
-                    R = d * ur * uc / m2
-                    Q = B / m - 2.0 * R * s_a
-                    P = A - (B / m) * s_a + R * s_a * s_a
-                    best = _ratio_max(P, Q, R, z0, s_a, s_b, best)
+                    R = d * ur * uc * inv_m2
+                    Bm = B * inv_m
+                    Q = Bm - 2.0 * R * s_a
+                    P = A - Bm * s_a + R * s_a * s_a
+                    best = _ratio_max(P, Q, R, z0, s_a, s_b, best, not prev_ok)
+                prev_ok = ok
                 if head <= best * s_b:
                     break  # nothing further can raise the horizon
                 t = t_end
