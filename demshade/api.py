@@ -27,8 +27,8 @@ DEFAULT_TILE = 512
 #: cell are traced exactly (see README "Accuracy" for what each costs and errs).
 QUALITY = {
     "draft": {"method": "sweep", "near": 4, "passes": 1},
-    "default": {"method": "sweep", "near": 32, "passes": 2},
-    "exact": {"method": "exact", "near": 32, "passes": 2},
+    "default": {"method": "sweep", "near": 8, "passes": 4},
+    "exact": {"method": "exact", "near": 8, "passes": 4},
 }
 #: Default march step in grid units (see README: step convergence).
 DEFAULT_STEP = 0.05
@@ -46,8 +46,8 @@ class Options:
     zscale: float
     tile_size: int
     workers: int
-    near: int = 32
-    passes: int = 2
+    near: int = 8
+    passes: int = 4
 
     def describe(self) -> dict:
         return {"azimuth": self.sun.azimuth, "altitude": self.sun.altitude,

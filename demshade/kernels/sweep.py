@@ -16,8 +16,10 @@ which overestimates), the row of each line's tangent vertex is read on the
 cell's *own* path, a true sample of the cell's profile, and the larger of
 the two slopes is kept. The result is never above the true horizon; it
 misses a far-field maximum only where neither neighbouring line finds it.
-The nearest ``near`` rows are left to the exact per-patch trace (the
-caller's), where sampling at rows only would hurt most. Errors are measured
+Samples are taken where a line crosses a row and where it crosses a
+column line (the surface is linear along both), so narrow crests between
+rows are not missed. The nearest ``near`` rows are left to the exact
+per-patch trace (the caller's). Errors are measured
 in ``bench/accuracy.py``.
 """
 
@@ -65,17 +67,35 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
             fmin = Fi[r]
         if Fi[r] > fmax:
             fmax = Fi[r]
+    # Between rows r - 1 and r every line crosses at most one column line, at
+    # the same fraction tx[r] of the step for all lines (they are translates),
+    # at column (line's base at r - 1) + cx[r]; there the surface is linear
+    # along the column, so the crossing is an exact sample too.
+    tx = np.full(rows, -1.0)
+    cx = np.zeros(rows, dtype=np.int64)
+    for r in range(1, rows):
+        q0 = Ff[r - 1]
+        dq = (Fi[r] - Fi[r - 1]) + (Ff[r] - Ff[r - 1])
+        if dq > 0.0 and q0 > 0.0 and 1.0 < dq + q0:
+            if 1.0 - q0 < dq:
+                tx[r] = (1.0 - q0) / dq
+                cx[r] = 1
+        elif dq < 0.0 and q0 > 0.0 and q0 < -dq:
+            tx[r] = q0 / (-dq)
+            cx[r] = 0
     # Lines advance together in blocks, row by row, so that the cells and
     # samples of neighbouring lines are neighbours in memory.
     nblk = BLOCK
-    sD = np.empty((nblk, rows))  # each line's hull (a stack): distance, height, row
-    sH = np.empty((nblk, rows))
-    sR = np.empty((nblk, rows), dtype=np.int64)
+    cap = 2 * rows
+    sD = np.empty((nblk, cap))  # each line's hull (a stack): distance, height,
+    sH = np.empty((nblk, cap))  # and row position (fractional for crossings)
+    sP = np.empty((nblk, cap))
     tops = np.empty(nblk, dtype=np.int64)
     dls = np.empty(nblk)
-    qD = np.empty((nblk, near))  # samples waiting ``near`` rows to join the hull
-    qH = np.empty((nblk, near))
-    qR = np.empty((nblk, near), dtype=np.int64)
+    nq = 2 * near  # samples wait ``near`` rows to join the hull: crossing, then row
+    qD = np.empty((nblk, nq))
+    qH = np.empty((nblk, nq))
+    qP = np.empty((nblk, nq))
     b_first = -fmax - 1
     b_last = cols - fmin - 1
     for b0 in range(b_first, b_last + 1, nblk):
@@ -83,27 +103,31 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
         for l in range(nb):
             tops[l] = -1
             dls[l] = 0.0
-            for q in range(near):
+            for q in range(nq):
                 qH[l, q] = np.nan
         for r in range(rows):
             f = Ff[r]
             fi = Fi[r]
-            slot = r % near
+            slot = 2 * (r % near)
             Dr = D[r]
+            step = D[r] - D[r - 1] if r > 0 else 0.0
             for l in range(nb):
                 k = b0 + l + fi
                 if per_line:
                     if r > 0:
                         p = k + f
                         pc = 0 if p < 0 else (cols - 1 if p > cols - 1 else int(p))
-                        dls[l] += ell[pc]
+                        step = ell[pc]
+                        dls[l] += step
                     Dr = dls[l]
                 top = tops[l]
-                # the sample of row r - near joins the hull
-                hs = qH[l, slot]
-                if hs == hs:
-                    qH[l, slot] = np.nan
-                    Ds = qD[l, slot]
+                # the samples of row r - near (crossing first) join the hull
+                for e in range(2):
+                    hs = qH[l, slot + e]
+                    if hs != hs:
+                        continue
+                    qH[l, slot + e] = np.nan
+                    Ds = qD[l, slot + e]
                     while top >= 1:
                         # pop the top while it lies on or under the chord to the one below
                         if ((sH[l, top - 1] - hs) * (Ds - sD[l, top])
@@ -114,8 +138,8 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                     top += 1
                     sD[l, top] = Ds
                     sH[l, top] = hs
-                    sR[l, top] = qR[l, slot]
-                    tops[l] = top
+                    sP[l, top] = qP[l, slot + e]
+                tops[l] = top
                 if k < -1 or k >= cols:
                     continue
                 # the two cells this line passes between query its hull: the
@@ -141,25 +165,44 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                                 i -= 1
                             else:
                                 break
-                        # the tangent row of this line, read on the cell's own
-                        # path: a true sample of its profile (never too high)
-                        rt = sR[l, i]
-                        p = (kk - fi) + (Fi[rt] + (Ff[rt] - f))
-                        pi = math.floor(p)
-                        c0 = int(pi)
-                        fr = p - pi
-                        if c0 < 0 or c0 >= cols or (fr > 0.0 and c0 + 1 >= cols):
-                            continue
-                        ha = z[rt, c0]
+                        # the tangent vertex's position, read on the cell's own
+                        # path: a true sample of its profile (so never too high)
+                        rp = sP[l, i]
+                        ri = int(math.floor(rp))
+                        fr = rp - ri
+                        pcol = (kk - fi) + (Fi[ri] + (Ff[ri] - f))
                         if fr > 0.0:
-                            hb = z[rt, c0 + 1]
+                            pcol += fr * ((Fi[ri + 1] - Fi[ri]) + (Ff[ri + 1] - Ff[ri]))
+                        pf = math.floor(pcol)
+                        c0 = int(pf)
+                        fc = pcol - pf
+                        if c0 < 0 or c0 >= cols or (fc > 0.0 and c0 + 1 >= cols):
+                            continue
+                        ha = z[ri, c0]
+                        if fc > 0.0:
+                            ha = ha + fc * (z[ri, c0 + 1] - ha)
+                        if fr > 0.0:
+                            hb = z[ri + 1, c0]
+                            if fc > 0.0:
+                                hb = hb + fc * (z[ri + 1, c0 + 1] - hb)
                             ha = ha + fr * (hb - ha)
                         if ha != ha:
                             continue
                         h = (ha - zc) / den
                         if h > out[r, kk]:
                             out[r, kk] = h
-                # the line's own sample waits ``near`` rows before it joins the hull
+                # this line's samples wait ``near`` rows before they join the hull:
+                # the column crossing since row r - 1, then the row's own sample
+                t = tx[r]
+                if t > 0.0:
+                    c = b0 + l + Fi[r - 1] + cx[r]
+                    if 0 <= c < cols:
+                        za = z[r - 1, c]
+                        zb = z[r, c]
+                        if za == za and zb == zb:
+                            qD[l, slot] = Dr - (1.0 - t) * step
+                            qH[l, slot] = za + t * (zb - za)
+                            qP[l, slot] = (r - 1) + t
                 if k < 0 or (f > 0.0 and k + 1 >= cols):
                     continue
                 za = z[r, k]
@@ -173,9 +216,9 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                     if za != za:
                         continue
                     hs = za
-                qD[l, slot] = Dr
-                qH[l, slot] = hs
-                qR[l, slot] = r
+                qD[l, slot + 1] = Dr
+                qH[l, slot + 1] = hs
+                qP[l, slot + 1] = r
     for r in range(rows):
         for c in range(cols):
             if z[r, c] != z[r, c]:
