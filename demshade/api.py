@@ -239,11 +239,12 @@ def _nanmin(a):
     return float(np.nanmin(a))
 
 
-def shade_file(src: str, dst: str, *, band: int = 1, dtype: str = "float32",
+def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "float32",
                creation_options: dict | None = None, overwrite: bool = False, progress=None,
                on_plan=None, **kwargs) -> RunReport:
     """Shade the DEM ``src`` into a georeferenced GeoTIFF ``dst``.
 
+    ``band=None`` shades a single-band DEM and refuses a multi-band one.
     ``kwargs`` are the shading parameters of :func:`shade` (``azimuth``,
     ``altitude``, ``sun_diameter``, ``rays``, ``maxsearch``, ``step``,
     ``method``, ``quality``, ``zscale``, ``tile_size``, ``workers``). Cell

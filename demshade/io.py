@@ -35,12 +35,17 @@ class Dem:
     dataset: object
     band: int
     grid: Grid
+    path: str = ""
 
     def read(self, window, zscale: float = 1.0) -> np.ndarray:
         """Elevations (metres: values x ``zscale``) of a window ``(r0, r1, c0, c1)``."""
         r0, r1, c0, c1 = window
         w = Window(c0, r0, c1 - c0, r1 - r0)
-        a = self.dataset.read(self.band, window=w, out_dtype="float64")
+        try:
+            a = self.dataset.read(self.band, window=w, out_dtype="float64")
+        except RasterioError as e:
+            raise InputError(f"{self.path}: cannot read its cells ({_first_line(e)}); the file "
+                             "may be truncated or corrupt") from None
         nd = self.grid.nodata
         bad = ~np.isfinite(a)
         if nd is not None and not math.isnan(nd):
@@ -52,8 +57,12 @@ class Dem:
 
 
 @contextlib.contextmanager
-def open_dem(path: str, band: int = 1):
-    """Open ``path`` and check ``band``; raises :class:`InputError` on bad input."""
+def open_dem(path: str, band: int | None = 1):
+    """Open ``path`` and check ``band``; raises :class:`InputError` on bad input.
+
+    ``band=None`` takes band 1 of a single-band raster and refuses to guess
+    on a multi-band one.
+    """
     if path != "-" and not path.startswith("/vsi") and not os.path.exists(path):
         raise InputError(f"{path}: no such file; check the path")
     if os.path.isdir(path):
@@ -64,13 +73,18 @@ def open_dem(path: str, band: int = 1):
         raise InputError(f"{path}: not a readable raster ({_first_line(e)}); "
                          "give a GeoTIFF or another GDAL-readable DEM") from None
     try:
+        if band is None:
+            if ds.count > 1:
+                raise InputError(f"{path}: the raster has {ds.count} bands; choose the elevation "
+                                 f"band with --band 1..{ds.count}")
+            band = 1
         if not 1 <= band <= ds.count:
             raise InputError(f"{path}: band {band} does not exist (the raster has {ds.count} "
                              f"band{'s' if ds.count != 1 else ''}); choose --band 1..{ds.count}")
         if ds.height < 1 or ds.width < 1:
             raise InputError(f"{path}: the raster is empty")
         nd = ds.nodatavals[band - 1]
-        yield Dem(ds, band, Grid(ds.transform, ds.crs, (ds.height, ds.width), nd))
+        yield Dem(ds, band, Grid(ds.transform, ds.crs, (ds.height, ds.width), nd), path)
     finally:
         ds.close()
 
@@ -156,8 +170,12 @@ class AtomicRaster:
 
     def __enter__(self):
         parent = os.path.dirname(os.path.abspath(self.dst))
-        fd, self.tmp = tempfile.mkstemp(prefix="." + os.path.basename(self.dst) + ".",
-                                        suffix=".part", dir=parent)
+        try:
+            fd, self.tmp = tempfile.mkstemp(prefix="." + os.path.basename(self.dst) + ".",
+                                            suffix=".part", dir=parent)
+        except OSError as e:
+            raise OutputError(f"{self.dst}: cannot write in {parent} ({e.strerror}); choose a "
+                              "writable location") from None
         os.close(fd)
         try:
             self.ds = rasterio.open(self.tmp, "w", **self.profile)
@@ -169,7 +187,11 @@ class AtomicRaster:
 
     def write(self, window, data: np.ndarray):
         r0, r1, c0, c1 = window
-        self.ds.write(data, 1, window=Window(c0, r0, c1 - c0, r1 - r0))
+        try:
+            self.ds.write(data, 1, window=Window(c0, r0, c1 - c0, r1 - r0))
+        except (OSError, RasterioError) as e:
+            raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); check free space "
+                              "and permissions") from None
 
     def _discard(self):
         if self.ds is not None:

@@ -14,5 +14,5 @@ verbose_opt = click.option("-v", "--verbose", count=True,
                                 "tracebacks on errors.")
 quiet_opt = click.option("-q", "--quiet", is_flag=True,
                          help="No progress bar, no warnings.")
-band_opt = click.option("-b", "--band", default=1, show_default=True, type=click.IntRange(1),
-                        help="DEM band to shade.")
+band_opt = click.option("-b", "--band", default=None, type=click.IntRange(1),
+                        help="DEM band to shade (required when the raster has several).")
