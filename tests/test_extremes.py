@@ -122,7 +122,11 @@ def test_huge_and_tiny_cells():
 terrain = st.builds(lambda seed, r, c, relief: rough_terrain(r, c, seed=seed, relief=relief),
                     st.integers(0, 10_000), st.integers(2, 24), st.integers(2, 24),
                     st.floats(1.0, 2000.0))
-azimuths = st.floats(0.0, 360.0)
+# Azimuths within a hair of a cardinal direction are left out (the cardinal ones stay): a
+# path exactly along the raster's last row or column is inside it, and any sideways drift
+# puts it outside, a discontinuity of the boundary convention that rotation cannot preserve.
+azimuths = st.floats(0.0, 360.0).filter(
+    lambda a: a % 90 == 0 or min(a % 90, 90 - a % 90) > 1e-6)
 altitudes = st.floats(1.0, 80.0)
 methods = st.sampled_from(["exact", "sweep", "march"])
 SETTINGS = dict(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
