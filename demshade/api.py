@@ -32,6 +32,9 @@ QUALITY = {
 }
 #: Default march step in grid units (see README: step convergence).
 DEFAULT_STEP = 0.05
+#: Standard coefficient of atmospheric refraction, and the Earth's mean radius (m).
+REFRACTION_K = 0.13
+EARTH_RADIUS = 6371008.8
 
 
 @dataclass
@@ -48,6 +51,7 @@ class Options:
     workers: int
     near: int = 8
     passes: int = 4
+    curvature: bool | None = None
 
     def describe(self) -> dict:
         return {"azimuth": self.sun.azimuth, "altitude": self.sun.altitude,
@@ -74,7 +78,7 @@ class RunReport:
 
 def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10,
                     maxsearch=None, step=None, method=None, quality="default", zscale=1.0,
-                    tile_size=None, workers=None) -> Options:
+                    tile_size=None, workers=None, curvature=None) -> Options:
     """Validate user-facing parameters and fill in preset defaults."""
     sun = Sun(azimuth, altitude, sun_diameter)
     if quality not in QUALITY:
@@ -111,9 +115,41 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     workers = workers or default_workers()
     if workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}")
+    if curvature not in (None, True, False):
+        raise InputError(f"curvature must be None (auto), True or False, got {curvature!r}")
     return Options(sun, method, None if rays is None else int(rays), float(step), ms,
                    float(zscale), int(tile_size), int(workers), int(preset["near"]),
-                   int(preset["passes"]))
+                   int(preset["passes"]), curvature)
+
+
+def curvature_coefficient(opts: Options, cells: CellSizes, shape, reach_m):
+    """Earth curvature and refraction for this scene: ``(curv, note)``.
+
+    The surface at ground distance ``s`` drops by ``curv * s**2`` with
+    ``curv = (1 - k) / (2 R)`` (k = 0.13, R = 6371 km). In auto mode it is
+    applied when, at the longest reach any shadow can have here (the relief
+    over the lowest lit altitude, the raster's extent and ``maxsearch``,
+    whichever is least), the drop would tilt horizons by more than a quarter
+    of the angle between two rays (analytic disc: a hundredth of the disc,
+    its result being continuous; point sun: 0.01 deg). ``curv`` is 0 when
+    off.
+    """
+    c = (1.0 - REFRACTION_K) / (2.0 * EARTH_RADIUS)
+    extent = math.hypot(float(cells.dy.sum()), float(cells.dx.mean()) * shape[1])
+    longest = min(reach_m if reach_m is not None else 0.0, extent,
+                  opts.maxsearch * float(max(cells.dx.max(), cells.dy.max())))
+    sd = opts.sun.sun_diameter
+    spacing = (sd / opts.rays if opts.rays else sd / 100.0) if sd > 0 else 0.01
+    tilt = math.degrees(c * longest)
+    if opts.curvature is False:
+        return 0.0, "curvature off (forced)"
+    if opts.curvature is True:
+        return c, f"curvature and refraction on (forced; {tilt:.3f} deg at {longest / 1e3:.1f} km)"
+    if tilt > 0.25 * spacing:
+        return c, (f"curvature and refraction on: the bulge tilts horizons by {tilt:.3f} deg at "
+                   f"the longest reach, {longest / 1e3:.1f} km")
+    return 0.0, (f"curvature off: {tilt:.4f} deg at the longest reach, {longest / 1e3:.1f} km, "
+                 f"is under a quarter of the {spacing:.3f} deg between rays")
 
 
 def _cellsizes_from_arg(cellsize, rows) -> CellSizes:
@@ -135,9 +171,11 @@ def _plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
     model = ShadowModel(opts.sun, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
                         rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch,
                         near=opts.near, passes=opts.passes)
+    reach = _reach(zmax, minima, model.tan_low)
+    model.curv, note = curvature_coefficient(opts, cells, shape, reach)
     tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
                        cells.dx, cells.dy, opts.maxsearch)
-    return model, tiles
+    return model, tiles, reach, note
 
 
 def _reach(zmax, minima, tan_low):
@@ -150,7 +188,8 @@ def _reach(zmax, minima, tan_low):
 
 def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_diameter=0.533,
           rays=10, maxsearch=None, step=None, method=None, quality="default", nodata=None,
-          zscale=1.0, tile_size=None, workers=None, progress=None) -> np.ndarray:
+          zscale=1.0, tile_size=None, workers=None, curvature=None,
+          progress=None) -> np.ndarray:
     """Soft cast shadows of a sun over a height field.
 
     Parameters
@@ -184,6 +223,9 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
         Metres per elevation unit (0.3048 for feet).
     tile_size, workers : int or None
         Tile edge in cells and worker threads (default: all cores).
+    curvature : bool or None
+        Earth curvature and refraction (k = 0.13): ``None`` applies it when
+        the scene needs it (see :func:`curvature_coefficient`).
     progress : callable(done, total) or None
         Called after each tile.
 
@@ -207,7 +249,8 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
         raise InputError("elevation is empty")
     opts = resolve_options(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
                            rays=rays, maxsearch=maxsearch, step=step, method=method,
-                           quality=quality, zscale=zscale, tile_size=tile_size, workers=workers)
+                           quality=quality, zscale=zscale, tile_size=tile_size, workers=workers,
+                           curvature=curvature)
     cells = _cellsizes_from_arg(cellsize, z.shape[0])
     zm = z.astype(np.float64) * opts.zscale
     zm[~np.isfinite(zm)] = np.nan
@@ -218,7 +261,7 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
     zmax = float(np.nanmax(zm))
     minima = [_nanmin(zm[r0:r1, c0:c1]) for r0, r1, c0, c1 in core_windows(z.shape,
                                                                           opts.tile_size)]
-    model, tiles = _plan(z.shape, cells, opts, zmax, minima)
+    model, tiles, _, _ = _plan(z.shape, cells, opts, zmax, minima)
     out = np.empty(z.shape, dtype=np.float32)
 
     def read(tile):
@@ -247,7 +290,8 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     ``band=None`` shades a single-band DEM and refuses a multi-band one.
     ``kwargs`` are the shading parameters of :func:`shade` (``azimuth``,
     ``altitude``, ``sun_diameter``, ``rays``, ``maxsearch``, ``step``,
-    ``method``, ``quality``, ``zscale``, ``tile_size``, ``workers``). Cell
+    ``method``, ``quality``, ``zscale``, ``tile_size``, ``workers``,
+    ``curvature``). Cell
     sizes come from the CRS (see :func:`demshade.grid.cell_sizes`). The output
     has the input's CRS, transform, size and nodata (see
     :func:`demshade.io.output_nodata`); ``dtype="uint8"`` writes 0..254 with
@@ -276,10 +320,10 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         nodata, note = rio_io.output_nodata(dtype, grid.nodata, has_nan)
         if note:
             warnings.warn(note, DemshadeWarning, stacklevel=2)
-        model, tiles = _plan(grid.shape, cells, opts, zmax, minima)
+        model, tiles, reach, note = _plan(grid.shape, cells, opts, zmax, minima)
         halo_max = tuple(max(t.halo[k] for t in tiles) for k in range(4))
         report = RunReport(opts.describe(), grid.shape, cells.note, len(tiles), halo_max,
-                           _reach(zmax, minima, model.tan_low), output=dst)
+                           reach, output=dst, notes=[note])
         if on_plan:
             on_plan(report)
         profile = rio_io.output_profile(grid, dtype, nodata, creation_options)

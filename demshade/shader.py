@@ -64,6 +64,9 @@ class ShadowModel:
         Rows next to each cell traced exactly by the ``sweep`` method.
     passes : int
         Sweep passes, each with its lines shifted by ``1 / passes`` column.
+    curv : float
+        Earth curvature and refraction coefficient, 1/m: the surface at ground
+        distance ``s`` is lowered by ``curv * s**2`` (0 = flat Earth).
     """
 
     sun: Sun
@@ -77,6 +80,7 @@ class ShadowModel:
     maxsearch: float = math.inf
     near: int = 8
     passes: int = 1
+    curv: float = 0.0
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -118,7 +122,8 @@ class ShadowModel:
         vr, vc, mg = (a[rr] for a in self._dirs[az])
         out = np.empty((r1 - r0, c1 - c0))
         if self.method == "march":
-            march_horizon(z, vr, vc, mg, self.step, self.maxsearch, self.zmax, self.tan_low,
+            march_horizon(z, vr, vc, mg, self.step, self.maxsearch, self.zmax, self.curv,
+                          self.tan_low,
                           r0, r1, c0, c1, out)
             return out
         if self.method == "exact":
@@ -140,7 +145,7 @@ class ShadowModel:
             F = g.Fi[orr] + (g.Ff[orr] + k / self.passes)
             Fi = np.floor(F)
             sweep_horizon(zo, Fi.astype(np.int64), F - Fi, g.D[orr], ell, g.per_line,
-                          self.tan_low, self.near, ho)
+                          self.tan_low, self.near, self.curv, ho)
             best = ho.copy() if best is None else np.maximum(best, ho)
         full = np.empty_like(z)
         g.orient(full)[...] = best
@@ -150,9 +155,10 @@ class ShadowModel:
         r0, r1, c0, c1 = tile.core_in_read
         if self._uniform:
             exact_horizon_uniform(z, float(vr[0]), float(vc[0]), float(mg[0]), reach, self.zmax,
-                                  self.tan_low, r0, r1, c0, c1, out)
+                                  self.curv, self.tan_low, r0, r1, c0, c1, out)
         else:
-            exact_horizon(z, vr, vc, mg, reach, self.zmax, self.tan_low, r0, r1, c0, c1, out)
+            exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, r0, r1, c0,
+                          c1, out)
 
     # -- one tile -----------------------------------------------------------------
     def shade_tile(self, z: np.ndarray, tile: Tile) -> np.ndarray:
@@ -193,5 +199,5 @@ class ShadowModel:
         ray_tan = np.concatenate([g.tan_alt for g in self.groups])
         out = np.empty((r1 - r0, c1 - c0), dtype=np.float32)
         raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, self.rays, self.step, self.maxsearch,
-                       self.zmax, r0, r1, c0, c1, out)
+                       self.zmax, self.curv, r0, r1, c0, c1, out)
         return out

@@ -24,12 +24,15 @@ def _shade(z, **kw):
 @pytest.mark.parametrize("method", ALL)
 def test_sun_near_the_horizon_reaches_the_whole_raster(method):
     z = np.zeros((3, 400))
-    z[:, 0] = 1.0  # a 1 m bump at the far west edge
-    s = _shade(z, azimuth=270, altitude=0.01, sun_diameter=0.0, rays=1, method=method)
+    z[:, 0] = 1.0  # a 1 m bump at the far west edge (a flat Earth: this is about reach;
+    # over these 12 km the bulge would be 9.8 m, see the curvature tests below)
+    s = _shade(z, azimuth=270, altitude=0.01, sun_diameter=0.0, rays=1, method=method,
+               curvature=False)
     # tan(0.01 deg) * 399 cells * 30 m = 2.09 m > 1 m: nothing is shadowed ...
     assert np.all(np.isfinite(s))
     z[:, 0] = 3.0  # ... but a 3 m bump shadows every cell east of it
-    s = _shade(z, azimuth=270, altitude=0.01, sun_diameter=0.0, rays=1, method=method)
+    s = _shade(z, azimuth=270, altitude=0.01, sun_diameter=0.0, rays=1, method=method,
+               curvature=False)
     assert np.all(s[1, 1:] == 0.0)
 
 
@@ -112,9 +115,14 @@ def test_integer_and_float_inputs_agree(dtype):
 
 def test_huge_and_tiny_cells():
     z = rough_terrain(30, 30, seed=3, relief=100)
+    base = demshade.shade(z, cellsize=(30, 30), altitude=10)
     for scale in (1e-3, 1e4):
-        s = demshade.shade(z * scale, cellsize=(30 * scale, 30 * scale), altitude=10)
-        np.testing.assert_array_equal(s, demshade.shade(z, cellsize=(30, 30), altitude=10))
+        s = demshade.shade(z * scale, cellsize=(30 * scale, 30 * scale), altitude=10,
+                           curvature=False)
+        np.testing.assert_array_equal(s, base)  # a flat Earth has no scale
+    # on the real one, 300 km cells bring the bulge in (auto mode turns it on)
+    huge = demshade.shade(z * 1e4, cellsize=(3e5, 3e5), altitude=10)
+    assert np.all(huge >= base) and np.any(huge > base)
 
 
 # -- invariants (property tests) -------------------------------------------------------
@@ -133,7 +141,9 @@ SETTINGS = dict(max_examples=25, deadline=None, suppress_health_check=[HealthChe
 
 
 def _a(z, method, **kw):
+    """Analytic disc on a flat Earth (the invariants below are flat-Earth ones)."""
     kw.setdefault("cellsize", (30.0, 30.0))
+    kw.setdefault("curvature", False)
     if method == "march":
         kw["step"] = 0.2
     return demshade.shade(z, method=method, rays=None, **kw)
@@ -179,3 +189,40 @@ def test_tiled_equals_untiled_for_random_tile_sizes(z, az, alt, tile, method):
               step=0.25 if method == "reference" else None)
     np.testing.assert_array_equal(demshade.shade(z, tile_size=tile, **kw),
                                   demshade.shade(z, tile_size=10_000, **kw))
+
+
+# -- Earth curvature and refraction ------------------------------------------------------
+
+def _ridge_at_100_km():
+    z = np.zeros((3, 1100))
+    z[:, :50] = 500.0  # a long flat-topped ridge, 500 m high, 100 km west of column 1050
+    return z
+
+
+@pytest.mark.parametrize("method", ["exact", "sweep", "march", "reference"])
+def test_a_ridge_100_km_away_is_hidden_by_the_bulge(method):
+    z = _ridge_at_100_km()
+    kw = dict(cellsize=(100.0, 100.0), azimuth=270, altitude=0.2, sun_diameter=0.0, rays=1,
+              method=method, step=0.5 if method in ("reference", "march") else None)
+    flat = demshade.shade(z, curvature=False, **kw)
+    round_ = demshade.shade(z, curvature=True, **kw)
+    # flat Earth: 500 m at 100 km is 0.286 deg above a 0.2 deg sun: shadow
+    assert flat[1, 1050] == 0.0
+    # the bulge (1 - 0.13) * d^2 / 2R = 683 m at 100 km hides the ridge: sun
+    assert round_[1, 1050] == 1.0
+    # close to the ridge the bulge is too small to matter
+    assert flat[1, 100] == round_[1, 100] == 0.0
+    # and auto mode sees that this scene needs it
+    np.testing.assert_array_equal(demshade.shade(z, **kw), round_)
+
+
+def test_curvature_auto_stays_off_for_small_scenes():
+    from demshade.api import curvature_coefficient, resolve_options
+    from demshade.grid import CellSizes
+    cells = CellSizes(np.full(100, 30.0), np.full(100, 30.0), "given", "")
+    opts = resolve_options(altitude=30)
+    curv, note = curvature_coefficient(opts, cells, (100, 100), 3000.0)
+    assert curv == 0.0 and "off" in note
+    curv, note = curvature_coefficient(resolve_options(altitude=30, curvature=True), cells,
+                                       (100, 100), 3000.0)
+    assert curv > 0

@@ -30,11 +30,11 @@ def test_stepped_march_converges_to_the_exact_trace_from_below():
     for az in (10, 100, 230):
         vr, vc, mg = march_directions(dx, dy, az)
         ex = np.empty(z.shape)
-        exact_horizon(z, vr, vc, mg, math.inf, z.max(), -1e9, 0, 50, 0, 60, ex)
+        exact_horizon(z, vr, vc, mg, math.inf, z.max(), 0.0, -1e9, 0, 50, 0, 60, ex)
         errs = []
         for step in (0.2, 0.05, 0.01):
             mh = np.empty(z.shape)
-            march_horizon(z, vr, vc, mg, step, math.inf, z.max(), -1e9, 0, 50, 0, 60, mh)
+            march_horizon(z, vr, vc, mg, step, math.inf, z.max(), 0.0, -1e9, 0, 50, 0, 60, mh)
             assert np.all(mh <= ex + 1e-12)  # samples of the surface never exceed its maximum
             errs.append(float(np.max(ex - mh)))
         assert errs[0] > errs[1] > errs[2]
@@ -72,7 +72,7 @@ def test_default_preset_within_one_ray_level_on_real_dems(name, alt):
 
 def test_analytic_disc_is_between_its_neighbouring_ray_counts():
     z = rough_terrain(60, 60, seed=2)
-    kw = dict(cellsize=(20.0, 20.0), azimuth=200, altitude=8, method="exact")
+    kw = dict(cellsize=(20.0, 20.0), azimuth=200, altitude=8, method="exact", curvature=False)
     a = demshade.shade(z, rays=None, **kw)
     c = demshade.shade(z, rays=200, **kw)
     assert np.nanmax(np.abs(a - c)) <= 1.0 / 200 + 1e-6

@@ -38,6 +38,9 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
 @click.option("-z", "--zscale", default=1.0, show_default=True,
               type=click.FloatRange(min=0, min_open=True),
               help="Metres per elevation unit (0.3048 for feet).")
+@click.option("--curvature/--no-curvature", default=None,
+              help="Force Earth curvature and refraction (k = 0.13) on or off. Default: on "
+                   "when the bulge at the longest possible shadow would change the result.")
 @band_opt
 @click.option("-j", "--workers", type=click.IntRange(1), default=None,
               help="Worker threads (default: all cores).")
@@ -53,8 +56,8 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
 @quiet_opt
 @click.pass_context
 def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, quality, method,
-          maxsearch, step, zscale, band, workers, tile_size, dtype, quicklook, creation_options,
-          overwrite, verbose, quiet):
+          maxsearch, step, zscale, curvature, band, workers, tile_size, dtype, quicklook,
+          creation_options, overwrite, verbose, quiet):
     """Cast soft shadows from the sun over DEM and write their intensity to OUTPUT.
 
     Each cell gets the fraction of the sun's disc it sees (1 = full sun, 0 =
@@ -79,7 +82,7 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
     kwargs = dict(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
                   rays=None if analytic else rays, maxsearch=maxsearch, step=step,
                   method=method, quality=quality, zscale=zscale, tile_size=tile_size,
-                  workers=workers)
+                  workers=workers, curvature=curvature)
     try:
         if analytic and method == "reference":
             raise InputError("--analytic needs --method march, exact or sweep")
@@ -102,6 +105,8 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
                        f"step {o['step']:g}, maxsearch {o['maxsearch'] or 'unlimited'}", err=True)
             click.echo(f"demshade: reach {_fmt_reach(reach)}; {report.tiles} tiles, largest halo "
                        f"top/bottom/left/right {report.halo_max} cells", err=True)
+            for note in report.notes:
+                click.echo(f"demshade: {note}", err=True)
         if not quiet and sys.stderr.isatty():
             from tqdm import tqdm
             bar = tqdm(total=report.tiles, unit="tile", file=sys.stderr, leave=False)

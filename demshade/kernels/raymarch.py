@@ -95,7 +95,7 @@ def path_sample(z, i, j, dr, dc):
 
 
 @njit(cache=True, nogil=True)
-def raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, n_rays, step, maxsearch, zmax,
+def raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, n_rays, step, maxsearch, zmax, curv,
                    r0, r1, c0, c1, out):
     """Reference soft shadows: one march per ray, counting rays that escape.
 
@@ -118,6 +118,9 @@ def raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, n_rays, step, maxsearch, zma
         Longest path, grid units (``inf`` = to the raster edge).
     zmax : float
         Highest elevation anywhere in the raster, metres.
+    curv : float
+        Earth curvature and refraction, 1/m: the surface at ground distance
+        ``s`` drops by ``curv * s**2`` (``(1 - k) / (2 R)``; 0 = flat Earth).
     r0, r1, c0, c1 : int
         Window of ``z`` to shade (half-open); ``out`` has its shape.
     out : float32[r1 - r0, c1 - c0]
@@ -152,7 +155,7 @@ def raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, n_rays, step, maxsearch, zma
                     inside, h = path_sample(z, i, j, dr, dc)
                     if not inside:
                         break
-                    if h == h and h - z0 > s * t:
+                    if h == h and h - z0 - curv * s * s > s * t:
                         blocked = True
                         break
                 if not blocked:
@@ -161,7 +164,7 @@ def raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, n_rays, step, maxsearch, zma
 
 
 @njit(cache=True, nogil=True)
-def march_horizon(z, vr, vc, mg, step, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
+def march_horizon(z, vr, vc, mg, step, maxsearch, zmax, curv, t_floor, r0, r1, c0, c1, out):
     """Horizon toward the sun by one march per cell (same path as the oracle).
 
     Writes ``out[i - r0, j - c0] = max(t_floor, max over samples of
@@ -197,7 +200,7 @@ def march_horizon(z, vr, vc, mg, step, maxsearch, zmax, t_floor, r0, r1, c0, c1,
                 if not inside:
                     break
                 if h == h:
-                    tq = (h - z0) / s
+                    tq = (h - z0) / s - curv * s
                     if tq > hmax:
                         hmax = tq
             out[i - r0, j - c0] = hmax
@@ -249,7 +252,7 @@ def _patch(z00, z01, z10, z11, u0, w0, ur, uc):
 
 
 @njit(cache=True, nogil=True)
-def exact_horizon(z, vr, vc, mg, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
+def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, r0, r1, c0, c1, out):
     """Exact horizon over the bilinear surface, one patch at a time (no step).
 
     The path from each cell toward the sun is traced through every bilinear
@@ -260,7 +263,9 @@ def exact_horizon(z, vr, vc, mg, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
     re-read at every patch from the per-row ``vr, vc, mg`` (curved paths on
     geographic grids). Patches with a nodata corner are not part of the
     surface (see :func:`bilinear`). Arguments and result as
-    :func:`march_horizon`; ``maxsearch`` is in grid units.
+    :func:`march_horizon`; ``maxsearch`` is in grid units. Earth curvature
+    (``curv``, see :func:`raymarch_shade`) lowers the surface by ``curv s^2``,
+    which only changes the quadratic coefficient of each patch: still exact.
     """
     rows, cols = z.shape
     for i in range(r0, r1):
@@ -269,12 +274,12 @@ def exact_horizon(z, vr, vc, mg, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
             if z0 != z0:
                 out[i - r0, j - c0] = np.nan
                 continue
-            out[i - r0, j - c0] = _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0,
-                                             rows, cols)
+            out[i - r0, j - c0] = _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j,
+                                             z0, rows, cols)
 
 
 @njit(cache=True, nogil=True)
-def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
+def _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j, z0, rows, cols):
     head = zmax - z0
     best = t_floor
     dr = 0.0  # offsets from the cell, grid units
@@ -331,6 +336,7 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
             R = C / (m * m)
             Q = B / m - 2.0 * R * s_a
             P = A - (B / m) * s_a + R * s_a * s_a
+            R -= curv  # the Earth's bulge, -curv s^2 in absolute s, is quadratic too
             best = _ratio_max(P, Q, R, z0, s_a, s_b, best, not prev_ok)
         prev_ok = ok
         dr += L * ur
@@ -343,7 +349,8 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, t_floor, i, j, z0, rows, cols):
 
 
 @njit(cache=True, nogil=True)
-def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, t_floor, r0, r1, c0, c1, out):
+def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, r0, r1, c0, c1,
+                          out):
     """:func:`exact_horizon` for grids whose cell size is the same in every row.
 
     The direction ``(ur, uc)`` (unit, grid units) and ``m`` (ground metres
@@ -407,6 +414,7 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, t_floor, r0, r1, c0, c1
                     Bm = B * inv_m
                     Q = Bm - 2.0 * R * s_a
                     P = A - Bm * s_a + R * s_a * s_a
+                    R -= curv  # the Earth's bulge, -curv s^2 in absolute s
                     best = _ratio_max(P, Q, R, z0, s_a, s_b, best, not prev_ok)
                 prev_ok = ok
                 if head <= best * s_b:

@@ -33,7 +33,7 @@ BLOCK = 64  # sweep lines advanced together
 
 
 @njit(cache=True, nogil=True)
-def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
+def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, out):
     """Tangent of the horizon angle of every cell of an oriented raster.
 
     Parameters
@@ -53,6 +53,9 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
         Rows left out next to each cell (>= 1): the hull a cell in row ``r``
         queries holds the line's samples of rows ``<= r - near`` only. The
         caller supplies the near field exactly (see ``exact_horizon``).
+    curv : float
+        Earth curvature and refraction, 1/m (the surface drops ``curv s^2``
+        at distance ``s``); applied to the samples read on each cell's path.
     out : float64[rows, cols]
         Result; NaN where ``z`` is NaN.
     """
@@ -188,7 +191,7 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, out):
                             ha = ha + fr * (hb - ha)
                         if ha != ha:
                             continue
-                        h = (ha - zc) / den
+                        h = (ha - zc) / den - curv * den
                         if h > out[r, kk]:
                             out[r, kk] = h
                 # this line's samples wait ``near`` rows before they join the hull:
