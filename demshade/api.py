@@ -16,7 +16,7 @@ import numpy as np
 from . import io as rio_io
 from .engine import default_workers, run_tiles
 from .errors import DemshadeWarning, InputError
-from .grid import CellSizes, cell_sizes
+from .grid import CellSizes, cell_sizes, vertical_scale
 from .shader import METHODS, ShadowModel
 from .sun import Sun
 from .tiling import core_windows, plan_tiles
@@ -46,7 +46,7 @@ class Options:
     rays: int | None
     step: float
     maxsearch: float
-    zscale: float
+    zscale: float | None  # None: from the raster's vertical unit (files), else 1
     tile_size: int
     workers: int
     near: int = 8
@@ -57,8 +57,9 @@ class Options:
         return {"azimuth": self.sun.azimuth, "altitude": self.sun.altitude,
                 "sun_diameter": self.sun.sun_diameter, "method": self.method,
                 "rays": self.rays if self.rays is not None else "analytic",
-                "step": self.step, "near": self.near, "passes": self.passes, "maxsearch": None if math.isinf(self.maxsearch) else
-                self.maxsearch, "zscale": self.zscale}
+                "step": self.step, "near": self.near, "passes": self.passes,
+                "maxsearch": None if math.isinf(self.maxsearch) else self.maxsearch,
+                "zscale": self.zscale, "curvature": self.curvature}
 
 
 @dataclass
@@ -77,7 +78,7 @@ class RunReport:
 
 
 def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10,
-                    maxsearch=None, step=None, method=None, quality="default", zscale=1.0,
+                    maxsearch=None, step=None, method=None, quality="default", zscale=None,
                     tile_size=None, workers=None, curvature=None) -> Options:
     """Validate user-facing parameters and fill in preset defaults."""
     sun = Sun(azimuth, altitude, sun_diameter)
@@ -105,8 +106,8 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if rays is not None and (isinstance(rays, bool) or not isinstance(rays, (int, np.integer))
                              or rays < 1):
         raise InputError(f"rays must be a whole number >= 1, got {rays!r}")
-    if not (isinstance(zscale, (int, float, np.floating)) and math.isfinite(zscale)
-            and zscale > 0):
+    if zscale is not None and not (isinstance(zscale, (int, float, np.floating))
+                                   and math.isfinite(zscale) and zscale > 0):
         raise InputError(f"zscale must be a positive number (metres per elevation unit), "
                          f"got {zscale}")
     tile_size = tile_size or DEFAULT_TILE
@@ -118,7 +119,7 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if curvature not in (None, True, False):
         raise InputError(f"curvature must be None (auto), True or False, got {curvature!r}")
     return Options(sun, method, None if rays is None else int(rays), float(step), ms,
-                   float(zscale), int(tile_size), int(workers), int(preset["near"]),
+                   None if zscale is None else float(zscale), int(tile_size), int(workers), int(preset["near"]),
                    int(preset["passes"]), curvature)
 
 
@@ -219,8 +220,8 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
         Preset for method and step.
     nodata : float or None
         Elevation value meaning "no data" (NaN is always nodata).
-    zscale : float
-        Metres per elevation unit (0.3048 for feet).
+    zscale : float or None
+        Metres per elevation unit (0.3048 for feet); None = 1.
     tile_size, workers : int or None
         Tile edge in cells and worker threads (default: all cores).
     curvature : bool or None
@@ -252,7 +253,7 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
                            quality=quality, zscale=zscale, tile_size=tile_size, workers=workers,
                            curvature=curvature)
     cells = _cellsizes_from_arg(cellsize, z.shape[0])
-    zm = z.astype(np.float64) * opts.zscale
+    zm = z.astype(np.float64) * (opts.zscale or 1.0)
     zm[~np.isfinite(zm)] = np.nan
     if nodata is not None and not math.isnan(nodata):
         zm[z == nodata] = np.nan
@@ -291,8 +292,9 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     ``kwargs`` are the shading parameters of :func:`shade` (``azimuth``,
     ``altitude``, ``sun_diameter``, ``rays``, ``maxsearch``, ``step``,
     ``method``, ``quality``, ``zscale``, ``tile_size``, ``workers``,
-    ``curvature``). Cell
-    sizes come from the CRS (see :func:`demshade.grid.cell_sizes`). The output
+    ``curvature``). Cell sizes come from the CRS (see
+    :func:`demshade.grid.cell_sizes`); with ``zscale=None`` the vertical unit
+    comes from the band's unit metadata (metres when none is recorded). The output
     has the input's CRS, transform, size and nodata (see
     :func:`demshade.io.output_nodata`); ``dtype="uint8"`` writes 0..254 with
     255 = nodata. ``on_plan(report)`` is called once the tiles are planned.
@@ -305,6 +307,11 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     with rio_io.open_dem(src, band) as dem:
         grid = dem.grid
         cells = cell_sizes(grid)
+        if opts.zscale is None:
+            factor, znote = vertical_scale(dem.dataset.units[dem.band - 1])
+            opts.zscale = factor or 1.0
+        else:
+            znote = f"elevations x {opts.zscale:g} (--zscale)"
         zmax = -math.inf
         minima = []
         has_nan = False
@@ -323,7 +330,7 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         model, tiles, reach, note = _plan(grid.shape, cells, opts, zmax, minima)
         halo_max = tuple(max(t.halo[k] for t in tiles) for k in range(4))
         report = RunReport(opts.describe(), grid.shape, cells.note, len(tiles), halo_max,
-                           reach, output=dst, notes=[note])
+                           reach, output=dst, notes=[znote, note])
         if on_plan:
             on_plan(report)
         profile = rio_io.output_profile(grid, dtype, nodata, creation_options)

@@ -5,7 +5,9 @@ CRS, shape and nodata. :func:`cell_sizes` turns it into per-row ground cell
 sizes (metres), the only geometry the kernels need:
 
 * projected CRS: the transform's pixel size times the CRS's linear unit
-  (``US survey foot`` = 1200/3937 m, ...), constant over rows;
+  (``US survey foot`` = 1200/3937 m, ...), constant over rows; where the
+  projection's scale departs from 1 by more than 1 % across the raster (Web
+  Mercator, ...), the true ground size of each row's centre cell instead;
 * geographic CRS: metres per degree from the CRS's ellipsoid at each row's
   latitude, separately for x (prime-vertical radius ``N cos(lat)``) and y
   (meridional radius ``M``);
@@ -90,7 +92,50 @@ def metres_per_degree(lat_deg: np.ndarray, a: float, invf: float):
     return n * np.cos(phi) * k, m * k
 
 
-def cell_sizes(grid: Grid, *, min_cell: float = 1e-3) -> CellSizes:
+#: Band unit names (GDAL ``units``, lower case) and metres per unit.
+VERTICAL_UNITS = {"m": 1.0, "metre": 1.0, "meter": 1.0, "metres": 1.0, "meters": 1.0,
+                  "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
+                  "us survey foot": 1200 / 3937, "us-ft": 1200 / 3937, "ftus": 1200 / 3937,
+                  "us_survey_foot": 1200 / 3937, "foot_us": 1200 / 3937}
+
+
+def vertical_scale(unit: str | None) -> tuple[float | None, str]:
+    """Metres per elevation unit from a band's unit name, or None if unknown/absent."""
+    if not unit:
+        return None, "no vertical unit recorded: elevations taken as metres"
+    f = VERTICAL_UNITS.get(unit.strip().lower())
+    if f is None:
+        return None, f"unknown vertical unit {unit!r}: elevations taken as metres (use --zscale)"
+    return f, f"vertical unit {unit!r} = {f:g} m"
+
+
+def _true_scale(grid: Grid):
+    """Ground metres per cell, per row, measured through the CRS (centre column).
+
+    Each row's centre and the points one cell east and one cell north of it
+    are taken to longitude/latitude and measured on the CRS's ellipsoid.
+    """
+    from rasterio.warp import transform as warp_transform
+
+    t = grid.transform
+    rows, cols = grid.shape
+    x0, y0 = t * (np.full(rows, cols / 2.0), np.arange(rows) + 0.5)
+    x0 = np.asarray(x0, dtype=float)
+    y0 = np.asarray(y0, dtype=float)
+    xs = np.concatenate([x0, x0 + t.a, x0])
+    ys = np.concatenate([y0, y0, y0 + t.e])
+    lon, lat = (np.asarray(v).reshape(3, rows) for v in
+                warp_transform(grid.crs, "EPSG:4326", xs.tolist(), ys.tolist()))
+    a, invf = ellipsoid_of(grid.crs)
+
+    def dist(k):
+        mx, my = metres_per_degree(0.5 * (lat[0] + lat[k]), a, invf)
+        return np.hypot((lon[k] - lon[0]) * mx, (lat[k] - lat[0]) * my)
+
+    return dist(1), dist(2)
+
+
+def cell_sizes(grid: Grid, *, min_cell: float = 1e-3, max_distortion: float = 0.01) -> CellSizes:
     """Per-row ground cell sizes in metres for ``grid`` (see module docstring).
 
     Raises :class:`InputError` for rotated or sheared transforms. Near the
@@ -128,5 +173,17 @@ def cell_sizes(grid: Grid, *, min_cell: float = 1e-3) -> CellSizes:
         return CellSizes(dx, dy, "geographic",
                          f"metres per degree of ellipsoid a={a:.1f} 1/f={invf:.6f}, per row")
     name, factor = crs.linear_units_factor
-    return CellSizes(np.full(rows, abs(t.a) * factor), np.full(rows, abs(t.e) * factor),
-                     "projected", f"{abs(t.a):g} x {abs(t.e):g} {name} (x {factor:g} m)")
+    dx = np.full(rows, abs(t.a) * factor)
+    dy = np.full(rows, abs(t.e) * factor)
+    note = f"{abs(t.a):g} x {abs(t.e):g} {name} (x {factor:g} m)"
+    try:
+        ex, ey = _true_scale(grid)
+    except Exception:  # noqa: BLE001 - no inverse projection: nominal units are all we have
+        return CellSizes(dx, dy, "projected", note + "; true scale not measurable")
+    k = np.concatenate([ex / dx, ey / dy])
+    if np.all(np.isfinite(k)) and np.max(np.abs(k - 1.0)) > max_distortion:
+        # a distorting projection (Web Mercator, ...): use the true ground size per row
+        return CellSizes(ex, ey, "projected",
+                         note + f"; true ground scale per row ({k.min():.3f}..{k.max():.3f} of "
+                         "nominal)")
+    return CellSizes(dx, dy, "projected", note)

@@ -35,9 +35,9 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
               help="Longest shadow ray, cells (default: unlimited, to the raster edge).")
 @click.option("--step", type=click.FloatRange(min=0, min_open=True, max=4), default=None,
               help="March step, cells (reference and march methods). Default: 0.05.")
-@click.option("-z", "--zscale", default=1.0, show_default=True,
-              type=click.FloatRange(min=0, min_open=True),
-              help="Metres per elevation unit (0.3048 for feet).")
+@click.option("-z", "--zscale", default=None, type=click.FloatRange(min=0, min_open=True),
+              help="Metres per elevation unit (0.3048 for feet). Default: from the band's unit "
+                   "metadata (m, ft, US survey foot), else 1.")
 @click.option("--curvature/--no-curvature", default=None,
               help="Force Earth curvature and refraction (k = 0.13) on or off. Default: on "
                    "when the bulge at the longest possible shadow would change the result.")
