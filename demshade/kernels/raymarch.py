@@ -251,6 +251,28 @@ def _patch(z00, z01, z10, z11, u0, w0, ur, uc):
     return ok, b, c, d
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _patch_best(z00, z01, z10, z11, u0, w0, ur, uc, inv_m, s_a, s_b, z0, curv, best, start):
+    """Fold one patch's exact maximum of ``(h(s) - curv s^2 - z0) / s`` into ``best``.
+
+    The segment starts at local ``(u0, w0)`` (ground distance ``s_a``), runs
+    along the unit grid direction ``(ur, uc)`` to ``s_b``; ``inv_m`` is grid
+    units per metre. Returns ``(ok, best)``; ``ok`` is False when a corner the
+    segment needs is nodata (the patch is then not surface). Scalars only.
+    """
+    ok, b, c, d = _patch(z00, z01, z10, z11, u0, w0, ur, uc)
+    if not ok:
+        return False, best
+    A = z00 + b * u0 + c * w0 + d * u0 * w0  # h along the path, in tau = grid units
+    B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
+    R = d * ur * uc * inv_m * inv_m  # ... and in absolute ground distance s
+    Bm = B * inv_m
+    Q = Bm - 2.0 * R * s_a
+    P = A - Bm * s_a + R * s_a * s_a
+    R -= curv  # the Earth's bulge, -curv s^2, is a quadratic in s too
+    return True, _ratio_max(P, Q, R, z0, s_a, s_b, best, start)
+
+
 @njit(cache=True, nogil=True)
 def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, r0, r1, c0, c1, out):
     """Exact horizon over the bilinear surface, one patch at a time (no step).
@@ -325,19 +347,10 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j, z0, rows, co
         s_b = s + m * L
         u0 = dr - pr
         w0 = dc - pc
-        z00 = z[ri, ci]
-        ok, b, c, d = _patch(z00, z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0, ur, uc)
-        ok = ok and L > 0.0
-        if ok:
-            A = z00 + b * u0 + c * w0 + d * u0 * w0
-            B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
-            C = d * ur * uc
-            # h as a quadratic in ground distance s: tau = (s - s_a) / m
-            R = C / (m * m)
-            Q = B / m - 2.0 * R * s_a
-            P = A - (B / m) * s_a + R * s_a * s_a
-            R -= curv  # the Earth's bulge, -curv s^2 in absolute s, is quadratic too
-            best = _ratio_max(P, Q, R, z0, s_a, s_b, best, not prev_ok)
+        ok = False
+        if L > 0.0:
+            ok, best = _patch_best(z[ri, ci], z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0, ur,
+                                   uc, 1.0 / m, s_a, s_b, z0, curv, best, not prev_ok)
         prev_ok = ok
         dr += L * ur
         dc += L * uc
@@ -368,7 +381,6 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, r0, r1, 
     p_r0 = -1 if sr < 0 else 0  # patch offset of the first segment
     p_c0 = -1 if sc < 0 else 0
     inv_m = 1.0 / m
-    inv_m2 = inv_m * inv_m
     for i in range(r0, r1):
         for j in range(c0, c1):
             z0 = z[i, j]
@@ -405,17 +417,8 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, r0, r1, 
                 s_b = m * t_end
                 u0 = t * ur - pr
                 w0 = t * uc - pc
-                z00 = z[ri, ci]
-                ok, b, c, d = _patch(z00, z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0, ur, uc)
-                if ok:
-                    A = z00 + b * u0 + c * w0 + d * u0 * w0
-                    B = b * ur + c * uc + d * (u0 * uc + w0 * ur)
-                    R = d * ur * uc * inv_m2
-                    Bm = B * inv_m
-                    Q = Bm - 2.0 * R * s_a
-                    P = A - Bm * s_a + R * s_a * s_a
-                    R -= curv  # the Earth's bulge, -curv s^2 in absolute s
-                    best = _ratio_max(P, Q, R, z0, s_a, s_b, best, not prev_ok)
+                ok, best = _patch_best(z[ri, ci], z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0,
+                                       ur, uc, inv_m, s_a, s_b, z0, curv, best, not prev_ok)
                 prev_ok = ok
                 if head <= best * s_b:
                     break  # nothing further can raise the horizon
