@@ -17,7 +17,7 @@ demo: install
 	mkdir -p out
 	$(BIN)/demshade shade sample_data/jacksboro_srtm3.tif -o out/jacksboro_shadow.tif \
 		--quicklook out/jacksboro_shadow.png \
-		--azimuth 315 --altitude 20 --overwrite -v
+		--azimuth 315 --altitude 10 --overwrite -v
 
 test: install
 	$(BIN)/python -m pytest -q
