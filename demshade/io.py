@@ -89,6 +89,18 @@ def open_dem(path: str, band: int | None = 1):
         ds.close()
 
 
+def _publish(tmp: str, dst: str):
+    """Give the finished temporary file normal permissions and rename it over ``dst``.
+
+    ``mkstemp`` makes private (0600) files; an output should get what any new
+    file gets: 0666 less the umask.
+    """
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
+    os.replace(tmp, dst)
+
+
 def _first_line(e) -> str:
     text = str(e).strip().splitlines()
     return text[0] if text else type(e).__name__
@@ -208,7 +220,7 @@ class AtomicRaster:
         try:
             self.ds.close()
             self.ds = None
-            os.replace(self.tmp, self.dst)
+            _publish(self.tmp, self.dst)
         except (OSError, RasterioError) as e:
             self._discard()
             raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); "
@@ -248,7 +260,7 @@ def write_quicklook(path: str, intensity: np.ndarray, max_size: int = 2048):
     os.close(fd)
     try:
         img.save(tmp)
-        os.replace(tmp, path)
+        _publish(tmp, path)
     except (OSError, ValueError) as e:
         if os.path.exists(tmp):
             os.unlink(tmp)

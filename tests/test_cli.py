@@ -119,6 +119,19 @@ def test_geographic_dem_matches_the_same_dem_warped_to_metres(runner, tmp_path, 
         assert abs((wrong[ok] < 0.5).mean() - shaded_m) > 1.5 * abs(shaded_g - shaded_m)
 
 
+def test_outputs_get_normal_permissions(runner, tmp_path):
+    src = shared("rmnp_dem.tif")
+    out, png = tmp_path / "s.tif", tmp_path / "s.png"
+    old = os.umask(0o022)
+    try:
+        r = runner.invoke(cli, ["shade", src, "-o", str(out), "--quicklook", str(png), "-q"])
+    finally:
+        os.umask(old)
+    assert r.exit_code == 0
+    assert oct(out.stat().st_mode & 0o777) == oct(0o644)
+    assert oct(png.stat().st_mode & 0o777) == oct(0o644)
+
+
 def test_uint8_output(runner, tmp_path):
     src = shared("storml_elev_nodata.tif")
     out = tmp_path / "s.tif"
@@ -224,6 +237,7 @@ def test_verbose_reports_the_plan(runner, tmp_path):
     assert "reach" in r.output and "halo" in r.output and "tiles" in r.output
 
 
+@pytest.mark.filterwarnings("ignore::rasterio.errors.NotGeoreferencedWarning")
 def test_no_crs_warns(runner, tmp_path):
     src = tmp_path / "nocrs.tif"
     with rasterio.open(src, "w", driver="GTiff", width=8, height=8, count=1,
