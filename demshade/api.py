@@ -179,6 +179,34 @@ def _plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
     return model, tiles, reach, note
 
 
+def sweep_tile_size(tile_size: int, tiles, shape) -> int:
+    """Tile edge for the sweep, given a first plan: at least twice the largest halo.
+
+    The sweep processes every cell of a tile's read window, halo included, so
+    tiles much smaller than their halo (a low sun) would redo most of the
+    raster for each tile; the trace methods only trace core cells and keep
+    the asked size.
+    """
+    halo = max(max(t.halo) for t in tiles)
+    if halo <= tile_size // 2:
+        return tile_size
+    return int(min(max(shape), 256 * math.ceil(2 * halo / 256)))
+
+
+def _plan_sized(shape, cells, opts, zmax_minima_fn):
+    """Plan, and for the sweep re-plan with tiles sized to the halo (minima per tile)."""
+    zmax, minima = zmax_minima_fn(opts.tile_size)
+    model, tiles, reach, note = _plan(shape, cells, opts, zmax, minima)
+    if opts.method == "sweep":
+        size = sweep_tile_size(opts.tile_size, tiles, shape)
+        if size != opts.tile_size:
+            opts.tile_size = size
+            zmax, minima = zmax_minima_fn(size)
+            model, tiles, reach, note = _plan(shape, cells, opts, zmax, minima)
+            note += f"; sweep tiles enlarged to {size} cells (twice the halo)"
+    return model, tiles, reach, note, minima
+
+
 def _reach(zmax, minima, tan_low):
     finite = [m for m in minima if np.isfinite(m)]
     if not finite or tan_low == math.inf:
@@ -260,9 +288,11 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
     if np.all(np.isnan(zm)):
         return np.full(z.shape, np.nan, dtype=np.float32)
     zmax = float(np.nanmax(zm))
-    minima = [_nanmin(zm[r0:r1, c0:c1]) for r0, r1, c0, c1 in core_windows(z.shape,
-                                                                          opts.tile_size)]
-    model, tiles, _, _ = _plan(z.shape, cells, opts, zmax, minima)
+
+    def stats(size):
+        return zmax, [_nanmin(zm[r0:r1, c0:c1]) for r0, r1, c0, c1 in core_windows(z.shape, size)]
+
+    model, tiles, _, _, _ = _plan_sized(z.shape, cells, opts, stats)
     out = np.empty(z.shape, dtype=np.float32)
 
     def read(tile):
@@ -312,22 +342,25 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
             opts.zscale = factor or 1.0
         else:
             znote = f"elevations x {opts.zscale:g} (--zscale)"
-        zmax = -math.inf
-        minima = []
-        has_nan = False
-        for win in core_windows(grid.shape, opts.tile_size):
-            a = dem.read(win, opts.zscale)
-            m = _nanmin(a)
-            minima.append(m)
-            if np.isfinite(m):
-                zmax = max(zmax, float(np.nanmax(a)))
-            has_nan = has_nan or bool(np.isnan(a).any())
-        if not np.isfinite(zmax):
-            raise InputError(f"{src}: every cell is nodata; nothing to shade")
-        nodata, note = rio_io.output_nodata(dtype, grid.nodata, has_nan)
-        if note:
-            warnings.warn(note, DemshadeWarning, stacklevel=2)
-        model, tiles, reach, note = _plan(grid.shape, cells, opts, zmax, minima)
+        def stats(size):
+            """Highest elevation, lowest per core window, and whether any cell is nodata."""
+            zmax, minima, has_nan = -math.inf, [], False
+            for win in core_windows(grid.shape, size):
+                a = dem.read(win, opts.zscale)
+                m = _nanmin(a)
+                minima.append(m)
+                if np.isfinite(m):
+                    zmax = max(zmax, float(np.nanmax(a)))
+                has_nan = has_nan or bool(np.isnan(a).any())
+            if not np.isfinite(zmax):
+                raise InputError(f"{src}: every cell is nodata; nothing to shade")
+            stats.has_nan = has_nan
+            return zmax, minima
+
+        model, tiles, reach, note, minima = _plan_sized(grid.shape, cells, opts, stats)
+        nodata, nd_note = rio_io.output_nodata(dtype, grid.nodata, stats.has_nan)
+        if nd_note:
+            warnings.warn(nd_note, DemshadeWarning, stacklevel=2)
         halo_max = tuple(max(t.halo[k] for t in tiles) for k in range(4))
         report = RunReport(opts.describe(), grid.shape, cells.note, len(tiles), halo_max,
                            reach, output=dst, notes=[znote, note])

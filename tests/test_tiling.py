@@ -46,3 +46,19 @@ def test_halo_only_on_sides_facing_the_sun_and_sized_by_relief():
     assert halo_cells(100.0, 0.5, [0.0], dx, dx)[0] == 22
     # maxsearch caps it
     assert halo_cells(1e6, 0.01, [180.0], dx, dx, maxsearch=30)[1] == 32
+
+
+def test_sweep_tiles_grow_with_the_halo_and_results_do_not_change():
+    from demshade.api import resolve_options, sweep_tile_size
+    from demshade.tiling import Tile
+
+    small = [Tile(0, (0, 10, 0, 10), (0, 10, 0, 10), (3, 0, 0, 3))]
+    assert sweep_tile_size(64, small, (1000, 1000)) == 64
+    big = [Tile(0, (0, 10, 0, 10), (0, 10, 0, 10), (700, 0, 0, 0))]
+    assert sweep_tile_size(64, big, (1000, 1000)) == 1000
+    assert sweep_tile_size(64, big, (5000, 5000)) == 1536
+    # a low sun over relief: the sweep's plan enlarges its tiles, the answer is the same
+    z = rough_terrain(80, 80, seed=3, relief=800)
+    kw = dict(cellsize=(30.0, 30.0), azimuth=200, altitude=2, method="sweep")
+    np.testing.assert_array_equal(demshade.shade(z, tile_size=16, **kw),
+                                  demshade.shade(z, tile_size=4096, **kw))

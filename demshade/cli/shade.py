@@ -25,7 +25,8 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
               help="Exact fraction of the disc above the horizon instead of counted rays "
                    "(not with --method reference).")
 @click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
-              show_default=True, help="Preset for --method and --step.")
+              show_default=True, help="Speed/accuracy preset: draft and default use the sweep, exact "
+              "the exact trace (see README, Accuracy and speed).")
 @click.option("--method", type=click.Choice(["reference", "march", "exact", "sweep"]),
               default=None,
               help="Kernel: reference = one stepped march per ray (the oracle); march = one "
