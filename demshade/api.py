@@ -176,6 +176,8 @@ def _plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
     model.curv, note = curvature_coefficient(opts, cells, shape, reach)
     tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
                        cells.dx, cells.dy, opts.maxsearch)
+    # fewer tiles than workers: each tile shares out its own work
+    model.inner = max(1, opts.workers // len(tiles)) if len(tiles) < opts.workers else 1
     return model, tiles, reach, note
 
 

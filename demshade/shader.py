@@ -22,6 +22,7 @@ Methods
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,6 +68,9 @@ class ShadowModel:
     curv : float
         Earth curvature and refraction coefficient, 1/m: the surface at ground
         distance ``s`` is lowered by ``curv * s**2`` (0 = flat Earth).
+    inner : int
+        Threads for one tile's own work (when there are fewer tiles than
+        workers); results do not depend on it.
     """
 
     sun: Sun
@@ -81,6 +85,7 @@ class ShadowModel:
     near: int = 8
     passes: int = 1
     curv: float = 0.0
+    inner: int = 1
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -144,8 +149,21 @@ class ShadowModel:
             # true samples of each cell's own profile, so their maximum is too
             F = g.Fi[orr] + (g.Ff[orr] + k / self.passes)
             Fi = np.floor(F)
-            sweep_horizon(zo, Fi.astype(np.int64), F - Fi, g.D[orr], ell, g.per_line,
-                          self.tan_low, self.near, self.curv, ho)
+            Fi = Fi.astype(np.int64)
+            Ff = F - Fi
+
+            def part(k, out, Fi=Fi, Ff=Ff):
+                sweep_horizon(zo, Fi, Ff, g.D[orr], ell, g.per_line, self.tan_low, self.near,
+                              self.curv, k, self.inner, out)
+                return out
+
+            if self.inner == 1:
+                ho = part(0, ho)
+            else:
+                with ThreadPoolExecutor(self.inner) as pool:
+                    outs = list(pool.map(part, range(self.inner),
+                                         [np.empty_like(zo) for _ in range(self.inner)]))
+                ho = np.maximum.reduce(outs)
             best = ho.copy() if best is None else np.maximum(best, ho)
         full = np.empty_like(z)
         g.orient(full)[...] = best
@@ -153,12 +171,23 @@ class ShadowModel:
 
     def _exact(self, z, vr, vc, mg, reach, tile, out):
         r0, r1, c0, c1 = tile.core_in_read
-        if self._uniform:
-            exact_horizon_uniform(z, float(vr[0]), float(vc[0]), float(mg[0]), reach, self.zmax,
-                                  self.curv, self.tan_low, r0, r1, c0, c1, out)
-        else:
-            exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, r0, r1, c0,
-                          c1, out)
+
+        def band(a, b):  # rows a..b of the core: disjoint slices of ``out``
+            o = out[a - r0:b - r0]
+            if self._uniform:
+                exact_horizon_uniform(z, float(vr[0]), float(vc[0]), float(mg[0]), reach,
+                                      self.zmax, self.curv, self.tan_low, a, b, c0, c1, o)
+            else:
+                exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, a, b,
+                              c0, c1, o)
+
+        n = 4 * self.inner  # more bands than threads: the cost per row varies
+        if self.inner == 1 or r1 - r0 < n:
+            band(r0, r1)
+            return
+        cuts = [r0 + (r1 - r0) * k // n for k in range(n + 1)]
+        with ThreadPoolExecutor(self.inner) as pool:
+            list(pool.map(band, cuts[:-1], cuts[1:]))
 
     # -- one tile -----------------------------------------------------------------
     def shade_tile(self, z: np.ndarray, tile: Tile) -> np.ndarray:

@@ -33,7 +33,7 @@ BLOCK = 64  # sweep lines advanced together
 
 
 @njit(cache=True, nogil=True)
-def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, out):
+def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, part, parts, out):
     """Tangent of the horizon angle of every cell of an oriented raster.
 
     Parameters
@@ -56,6 +56,9 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, out):
     curv : float
         Earth curvature and refraction, 1/m (the surface drops ``curv s^2``
         at distance ``s``); applied to the samples read on each cell's path.
+    part, parts : int
+        Sweep only the ``part``-th of ``parts`` contiguous ranges of lines
+        (for threads; the element-wise maximum of all parts is the answer).
     out : float64[rows, cols]
         Result; NaN where ``z`` is NaN.
     """
@@ -101,7 +104,10 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, out):
     qP = np.empty((nblk, nq))
     b_first = -fmax - 1
     b_last = cols - fmin - 1
-    for b0 in range(b_first, b_last + 1, nblk):
+    nblocks = (b_last - b_first) // nblk + 1
+    lo = b_first + nblk * ((nblocks * part) // parts)
+    hi = b_first + nblk * ((nblocks * (part + 1)) // parts)
+    for b0 in range(lo, min(hi, b_last + 1), nblk):
         nb = min(nblk, b_last + 1 - b0)
         for l in range(nb):
             tops[l] = -1
