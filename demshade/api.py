@@ -336,7 +336,7 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     opts = resolve_options(**kwargs)
     rio_io.check_output_path(dst, src, overwrite)
     t0 = time.perf_counter()
-    with rio_io.open_dem(src, band) as dem:
+    with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
         grid = dem.grid
         cells = cell_sizes(grid)
         if opts.zscale is None:

@@ -56,6 +56,18 @@ class Dem:
         return a
 
 
+#: GDAL block cache for a run, MB, unless GDAL_CACHEMAX is set: every window is
+#: read or written once, so a large cache only adds to peak memory.
+CACHE_MB = 64
+
+
+def bounded_cache():
+    """A rasterio environment with GDAL's block cache capped at :data:`CACHE_MB`."""
+    if "GDAL_CACHEMAX" in os.environ:
+        return contextlib.nullcontext()
+    return rasterio.Env(GDAL_CACHEMAX=CACHE_MB)
+
+
 @contextlib.contextmanager
 def open_dem(path: str, band: int | None = 1):
     """Open ``path`` and check ``band``; raises :class:`InputError` on bad input.
