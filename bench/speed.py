@@ -51,7 +51,7 @@ def write_dem(path, z, res=30.0):
 
 
 CHILD = r'''
-import json, resource, sys, time, math
+import json, sys, time, math
 import numpy as np
 job = json.loads(sys.argv[1])
 if job["kind"] == "demshade":
@@ -82,7 +82,10 @@ else:
     t = time.perf_counter()
     shadows(z, 30.0, sv)
     dt = time.perf_counter() - t
-print(json.dumps({"seconds": dt, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+# VmHWM, not ru_maxrss: on Linux ru_maxrss survives exec and would report the forking
+# parent's high-water mark
+hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1]
+print(json.dumps({"seconds": dt, "rss_mb": int(hwm) / 1024}))
 '''
 
 
