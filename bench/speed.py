@@ -13,13 +13,11 @@ measured here) shades the same DEM and sun from memory.
 """
 
 import json
-import math
 import os
 import pathlib
 import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 

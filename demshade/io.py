@@ -276,7 +276,7 @@ def write_quicklook(path: str, intensity: np.ndarray, max_size: int = 2048):
     except (OSError, ValueError) as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise OutputError(f"{path}: cannot write the quicklook ({e}); use .png, .jpg or .webp")
+        raise OutputError(f"{path}: cannot write the quicklook ({e}); use .png, .jpg or .webp") from None
 
 
 def read_intensity(path: str) -> np.ndarray:

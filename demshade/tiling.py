@@ -94,7 +94,8 @@ def plan_tiles(shape, tile_size, tile_minima, zmax, tan_low, azimuths, dx_row, d
     """
     rows, cols = shape
     tiles = []
-    for idx, (core, zmin) in enumerate(zip(core_windows(shape, tile_size), tile_minima)):
+    for idx, (core, zmin) in enumerate(zip(core_windows(shape, tile_size), tile_minima,
+                                           strict=True)):
         r0, r1, c0, c1 = core
         if not np.isfinite(zmin):
             halo = (0, 0, 0, 0)

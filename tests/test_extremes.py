@@ -1,6 +1,5 @@
 """Numerical stability at the extremes, and invariants as property tests."""
 
-import math
 
 import numpy as np
 import pytest
