@@ -246,3 +246,49 @@ def test_no_crs_warns(runner, tmp_path):
     r = runner.invoke(cli, ["shade", str(src), "-o", str(tmp_path / "s.tif")])
     assert r.exit_code == 0
     assert "no CRS" in r.output
+
+
+OPTION_CASES = [
+    (["--sun-diameter", "3"], dict(sun_diameter=3.0)),
+    (["--analytic", "--method", "exact"], dict(rays=None, method="exact")),
+    (["--quality", "draft"], dict(quality="draft")),
+    (["--quality", "exact"], dict(quality="exact")),
+    (["--method", "reference", "--step", "0.5"], dict(method="reference", step=0.5)),
+    (["--method", "march", "--step", "0.3"], dict(method="march", step=0.3)),
+    (["--method", "exact", "--maxsearch", "4"], dict(method="exact", maxsearch=4)),
+    (["--zscale", "3"], dict(zscale=3.0)),
+    (["--curvature"], dict(curvature=True)),
+    (["--rays", "3"], dict(rays=3)),
+]
+
+
+@pytest.mark.parametrize("args,kwargs", OPTION_CASES, ids=[" ".join(a) for a, _ in OPTION_CASES])
+def test_every_shading_option_reaches_the_api(runner, tmp_path, args, kwargs):
+    """The CLI with an option equals the API with the matching keyword, and the option matters."""
+    src = shared("storml_elev_nodata.tif")
+    base = ["shade", src, "-e", "8", "-a", "250", "-q"]
+    out = tmp_path / "o.tif"
+    assert runner.invoke(cli, base + ["-o", str(out)] + args).exit_code == 0
+    with rasterio.open(src) as ds:
+        z = ds.read(1).astype(float)
+        z[z == ds.nodata] = np.nan
+        cell = ds.res
+    kw = dict(cellsize=cell, azimuth=250, altitude=8)
+    kw.update(kwargs)
+    with rasterio.open(out) as ds:
+        got = ds.read(1, masked=True).filled(np.nan)
+    np.testing.assert_array_equal(got, demshade.shade(z, **kw))
+    # and the option is not a no-op on this scene (the curvature of 3 km barely shows: skip)
+    if "curvature" not in kwargs:
+        default = demshade.shade(z, cellsize=cell, azimuth=250, altitude=8)
+        assert not np.array_equal(got, default, equal_nan=True)
+
+
+def test_quiet_silences_warnings(runner, tmp_path):
+    src = tmp_path / "nocrs.tif"
+    with rasterio.open(src, "w", driver="GTiff", width=8, height=8, count=1, dtype="float32",
+                       crs=None, transform=rasterio.transform.from_origin(0, 8, 1, 1)) as ds:
+        ds.write(np.zeros((1, 8, 8), dtype="float32"))
+    loud = runner.invoke(cli, ["shade", str(src), "-o", str(tmp_path / "a.tif")])
+    quiet = runner.invoke(cli, ["shade", str(src), "-o", str(tmp_path / "b.tif"), "-q"])
+    assert "no CRS" in loud.output and quiet.output == ""
