@@ -195,18 +195,22 @@ def sweep_tile_size(tile_size: int, tiles, shape) -> int:
     return int(min(max(shape), 256 * math.ceil(2 * halo / 256)))
 
 
-def _plan_sized(shape, cells, opts, zmax_minima_fn):
-    """Plan, and for the sweep re-plan with tiles sized to the halo (minima per tile)."""
-    zmax, minima = zmax_minima_fn(opts.tile_size)
+def _plan_sized(shape, cells, opts, stats):
+    """Plan, and for the sweep re-plan with tiles sized to the halo.
+
+    ``stats(tile_size)`` returns the highest elevation and the lowest of each
+    core window (metres).
+    """
+    zmax, minima = stats(opts.tile_size)
     model, tiles, reach, note = _plan(shape, cells, opts, zmax, minima)
     if opts.method == "sweep":
         size = sweep_tile_size(opts.tile_size, tiles, shape)
         if size != opts.tile_size:
             opts.tile_size = size
-            zmax, minima = zmax_minima_fn(size)
+            zmax, minima = stats(size)
             model, tiles, reach, note = _plan(shape, cells, opts, zmax, minima)
             note += f"; sweep tiles enlarged to {size} cells (twice the halo)"
-    return model, tiles, reach, note, minima
+    return model, tiles, reach, note
 
 
 def _reach(zmax, minima, tan_low):
@@ -294,7 +298,7 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
     def stats(size):
         return zmax, [_nanmin(zm[r0:r1, c0:c1]) for r0, r1, c0, c1 in core_windows(z.shape, size)]
 
-    model, tiles, _, _, _ = _plan_sized(z.shape, cells, opts, stats)
+    model, tiles, _, _ = _plan_sized(z.shape, cells, opts, stats)
     out = np.empty(z.shape, dtype=np.float32)
 
     def read(tile):
@@ -344,23 +348,24 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
             opts.zscale = factor or 1.0
         else:
             znote = f"elevations x {opts.zscale:g} (--zscale)"
+        has_nan = []
+
         def stats(size):
-            """Highest elevation, lowest per core window, and whether any cell is nodata."""
-            zmax, minima, has_nan = -math.inf, [], False
+            """Highest elevation and lowest per core window; notes whether any cell is nodata."""
+            zmax, minima = -math.inf, []
             for win in core_windows(grid.shape, size):
                 a = dem.read(win, opts.zscale)
                 m = _nanmin(a)
                 minima.append(m)
                 if np.isfinite(m):
                     zmax = max(zmax, float(np.nanmax(a)))
-                has_nan = has_nan or bool(np.isnan(a).any())
+                has_nan.append(bool(np.isnan(a).any()))
             if not np.isfinite(zmax):
                 raise InputError(f"{src}: every cell is nodata; nothing to shade")
-            stats.has_nan = has_nan
             return zmax, minima
 
-        model, tiles, reach, note, minima = _plan_sized(grid.shape, cells, opts, stats)
-        nodata, nd_note = rio_io.output_nodata(dtype, grid.nodata, stats.has_nan)
+        model, tiles, reach, note = _plan_sized(grid.shape, cells, opts, stats)
+        nodata, nd_note = rio_io.output_nodata(dtype, grid.nodata, any(has_nan))
         if nd_note:
             warnings.warn(nd_note, DemshadeWarning, stacklevel=2)
         halo_max = tuple(max(t.halo[k] for t in tiles) for k in range(4))

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
 from .kernels.intensity import count_lit_rays, disc_lit_fraction
 from .kernels.raymarch import (exact_horizon, exact_horizon_uniform, march_horizon,
                                raymarch_shade)
@@ -88,21 +87,7 @@ class ShadowModel:
     inner: int = 1
 
     def __post_init__(self):
-        if self.method not in METHODS:
-            raise InputError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
-        if self.rays is None and self.method == "reference":
-            raise InputError("the reference method counts rays: give rays >= 1")
-        if self.rays is not None and (not isinstance(self.rays, (int, np.integer)) or self.rays < 1):
-            raise InputError(f"rays must be a whole number >= 1, got {self.rays!r}")
-        if not (self.step > 0 and math.isfinite(self.step)):
-            raise InputError(f"step must be a positive number of cells, got {self.step}")
-        if not self.maxsearch > 0:
-            raise InputError(f"maxsearch must be a positive number of cells, got {self.maxsearch}")
-        if not (isinstance(self.near, (int, np.integer)) and self.near >= 1):
-            raise InputError(f"near must be a whole number of rows >= 1, got {self.near!r}")
-        if self.method == "sweep" and math.isfinite(self.maxsearch):
-            raise InputError("the sweep method has unlimited reach; use method 'march' "
-                             "or 'reference' with maxsearch")
+        # parameters are validated once, for users, by ``api.resolve_options``
         self.groups = self.sun.ray_groups(self.rays) if self.rays is not None else None
         low = self.sun.lowest_lit_altitude(self.rays)
         self.dark = low is None
@@ -141,30 +126,30 @@ class ShadowModel:
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
-        ho = np.empty_like(zo)
-        best = None
         ell = g.ell[rr] if g.per_line else g.ell
-        for k in range(self.passes):
-            # each pass shifts the lines by k / passes of a column; every pass gives
-            # true samples of each cell's own profile, so their maximum is too
-            F = g.Fi[orr] + (g.Ff[orr] + k / self.passes)
-            Fi = np.floor(F)
-            Fi = Fi.astype(np.int64)
-            Ff = F - Fi
+        D = g.D[orr]
+        best = None
+        pool = ThreadPoolExecutor(self.inner) if self.inner > 1 else None
+        try:
+            for k in range(self.passes):
+                # each pass shifts the lines by k / passes of a column; every pass gives
+                # true samples of each cell's own profile, so their maximum is too
+                F = g.Fi[orr] + (g.Ff[orr] + k / self.passes)
+                Fi = np.floor(F).astype(np.int64)
+                Ff = F - Fi
 
-            def part(k, out, Fi=Fi, Ff=Ff):
-                sweep_horizon(zo, Fi, Ff, g.D[orr], ell, g.per_line, self.tan_low, self.near,
-                              self.curv, k, self.inner, out)
-                return out
+                def part(p, Fi=Fi, Ff=Ff):
+                    out_p = np.empty_like(zo)
+                    sweep_horizon(zo, Fi, Ff, D, ell, g.per_line, self.tan_low, self.near,
+                                  self.curv, p, self.inner, out_p)
+                    return out_p
 
-            if self.inner == 1:
-                ho = part(0, ho)
-            else:
-                with ThreadPoolExecutor(self.inner) as pool:
-                    outs = list(pool.map(part, range(self.inner),
-                                         [np.empty_like(zo) for _ in range(self.inner)]))
-                ho = np.maximum.reduce(outs)
-            best = ho.copy() if best is None else np.maximum(best, ho)
+                parts = [part(0)] if pool is None else list(pool.map(part, range(self.inner)))
+                for ho in parts:
+                    best = ho if best is None else np.maximum(best, ho, out=best)
+        finally:
+            if pool is not None:
+                pool.shutdown()
         full = np.empty_like(z)
         g.orient(full)[...] = best
         return np.maximum(out, full[r0:r1, c0:c1])

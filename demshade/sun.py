@@ -203,7 +203,7 @@ class Sun:
         if rays is None:
             if self.top <= 0:
                 return None
-            return max(self.bottom, 0.0) if self.top < 180 else 0.0
+            return max(self.bottom, 0.0)
         alts = self.ray_altitudes(rays)
         alts = np.where(alts > 90, 180.0 - alts, alts)
         alts = alts[alts > 0]

@@ -100,11 +100,9 @@ def plan_tiles(shape, tile_size, tile_minima, zmax, tan_low, azimuths, dx_row, d
         if not np.isfinite(zmin):
             halo = (0, 0, 0, 0)
         else:
-            halo = halo_cells(zmax - zmin, tan_low, azimuths, dx_row[r0:r1], dy_row[r0:r1],
-                              maxsearch)
-            # rows reached may have other cell sizes (geographic): use all rows' minimum
-            if halo[0] or halo[1]:
-                halo = halo_cells(zmax - zmin, tan_low, azimuths, dx_row, dy_row, maxsearch)
+            # the smallest cells of the whole raster: a ray may reach rows with
+            # other cell sizes (geographic grids)
+            halo = halo_cells(zmax - zmin, tan_low, azimuths, dx_row, dy_row, maxsearch)
         top, bottom, left, right = halo
         read = (max(0, r0 - _clip(top, rows)), min(rows, r1 + _clip(bottom, rows)),
                 max(0, c0 - _clip(left, cols)), min(cols, c1 + _clip(right, cols)))
