@@ -373,16 +373,29 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
                            reach, output=dst, notes=[znote, note])
         if on_plan:
             on_plan(report)
-        profile = rio_io.output_profile(grid, dtype, nodata, creation_options)
-        with rio_io.AtomicRaster(dst, profile) as sink:
-            def write(tile, data):
-                if dtype == "uint8":
-                    data = rio_io.to_uint8(data)
-                elif nodata is not None and not math.isnan(nodata):
-                    data = np.where(np.isnan(data), np.float32(nodata), data)
-                sink.write(tile.core, data)
-
-            run_tiles(tiles, lambda t: dem.read(t.read, opts.zscale), model.shade_tile, write,
-                      opts.workers, progress)
+        encode = rio_io.to_uint8 if dtype == "uint8" else None
+        tiles_to_file(dem, dst, tiles, model.shade_tile, dtype=dtype, nodata=nodata,
+                      creation_options=creation_options, zscale=opts.zscale,
+                      workers=opts.workers, progress=progress, encode=encode)
     report.seconds = time.perf_counter() - t0
     return report
+
+
+def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, zscale, workers,
+                  progress=None, encode=None):
+    """Run ``compute(z, tile)`` over ``tiles`` of ``dem`` into a new GeoTIFF ``dst``.
+
+    The output has ``dem``'s grid; ``compute`` returns float32 with NaN for
+    nodata, which ``encode`` (or, by default, the float ``nodata`` value)
+    turns into what is written. Written atomically (see :class:`io.AtomicRaster`).
+    """
+    profile = rio_io.output_profile(dem.grid, dtype, nodata, creation_options)
+    with rio_io.AtomicRaster(dst, profile) as sink:
+        def write(tile, data):
+            if encode is not None:
+                data = encode(data)
+            elif nodata is not None and not math.isnan(nodata):
+                data = np.where(np.isnan(data), np.float32(nodata), data)
+            sink.write(tile.core, data)
+
+        run_tiles(tiles, lambda t: dem.read(t.read, zscale), compute, write, workers, progress)

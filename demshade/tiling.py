@@ -86,11 +86,13 @@ def halo_cells(relief_m: float, tan_low: float, azimuths, dx_row, dy_row,
 
 
 def plan_tiles(shape, tile_size, tile_minima, zmax, tan_low, azimuths, dx_row, dy_row,
-               maxsearch=math.inf) -> list[Tile]:
+               maxsearch=math.inf, min_halo: int = 0) -> list[Tile]:
     """One :class:`Tile` per core window, each padded by its own halo.
 
     ``tile_minima`` lists the lowest valid elevation (metres) of each core
     window in :func:`core_windows` order (NaN for an all-nodata window).
+    ``min_halo`` pads every side by at least that many cells (a 3 x 3
+    gradient needs 1).
     """
     rows, cols = shape
     tiles = []
@@ -103,7 +105,7 @@ def plan_tiles(shape, tile_size, tile_minima, zmax, tan_low, azimuths, dx_row, d
             # the smallest cells of the whole raster: a ray may reach rows with
             # other cell sizes (geographic grids)
             halo = halo_cells(zmax - zmin, tan_low, azimuths, dx_row, dy_row, maxsearch)
-        top, bottom, left, right = halo
+        top, bottom, left, right = (max(h, min_halo) for h in halo)
         read = (max(0, r0 - _clip(top, rows)), min(rows, r1 + _clip(bottom, rows)),
                 max(0, c0 - _clip(left, cols)), min(cols, c1 + _clip(right, cols)))
         actual = (r0 - read[0], read[1] - r1, c0 - read[2], read[3] - c1)
@@ -113,3 +115,14 @@ def plan_tiles(shape, tile_size, tile_minima, zmax, tan_low, azimuths, dx_row, d
 
 def _clip(n, limit):
     return limit if not math.isfinite(n) or n > limit else int(n)
+
+
+def fixed_halo_tiles(shape, tile_size, halo: int) -> list[Tile]:
+    """Tiles padded by ``halo`` cells on every side (clipped at the raster edge)."""
+    rows, cols = shape
+    tiles = []
+    for idx, (r0, r1, c0, c1) in enumerate(core_windows(shape, tile_size)):
+        read = (max(0, r0 - halo), min(rows, r1 + halo), max(0, c0 - halo), min(cols, c1 + halo))
+        tiles.append(Tile(idx, (r0, r1, c0, c1), read,
+                          (r0 - read[0], read[1] - r1, c0 - read[2], read[3] - c1)))
+    return tiles

@@ -69,6 +69,8 @@ def cli(ctx):
     ctx.ensure_object(dict)
 
 
+from .hillshade import hillshade  # noqa: E402
 from .shade import shade  # noqa: E402
 
 cli.add_command(shade)
+cli.add_command(hillshade)

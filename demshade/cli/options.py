@@ -16,3 +16,5 @@ quiet_opt = click.option("-q", "--quiet", is_flag=True,
                          help="No progress bar, no warnings.")
 band_opt = click.option("-b", "--band", default=None, type=click.IntRange(1),
                         help="DEM band to shade (required when the raster has several).")
+workers_opt = click.option("-j", "--workers", type=click.IntRange(1), default=None,
+                           help="Worker threads (default: all cores).")

@@ -1,0 +1,166 @@
+"""Local hillshade, formula for formula the same as ``gdaldem hillshade``.
+
+The kernel is :func:`demshade.kernels.local.hillshade`; this module adds the
+array and file APIs. The one deliberate difference from gdaldem is the cell
+size: gdaldem divides by the transform's pixel size times one constant
+``-s`` scale (111120 for degrees), so the east-west slope of a geographic
+DEM is wrong by ``1 / cos(latitude)``; demshade uses each row's true ground
+size in metres (:func:`demshade.grid.cell_sizes`). Giving ``scale`` restores
+gdaldem's constant-scale arithmetic exactly, igor's pixel-space aspect
+included.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from . import io as rio_io
+from .api import RunReport, _cellsizes_from_arg, tiles_to_file
+from .engine import default_workers, run_tiles
+from .errors import InputError
+from .grid import CellSizes, cell_sizes, vertical_scale
+from .kernels.local import GRADIENTS, MODES, hillshade as _hillshade_kernel
+from .tiling import fixed_halo_tiles
+
+#: Byte nodata, as gdaldem writes it.
+BYTE_NODATA = 0
+_ALIASES = {"horn": "horn", "zevenbergenthorne": "zevenbergenthorne", "zt": "zevenbergenthorne",
+            "zevenbergen-thorne": "zevenbergenthorne"}
+
+
+def _check(azimuth, altitude, mode, gradient):
+    if mode not in MODES:
+        raise InputError(f"unknown hillshade mode {mode!r}; choose one of {', '.join(MODES)}")
+    g = _ALIASES.get(str(gradient).lower())
+    if g is None:
+        raise InputError(f"unknown gradient {gradient!r}; choose Horn or ZevenbergenThorne")
+    if not (isinstance(azimuth, (int, float)) and math.isfinite(azimuth)):
+        raise InputError(f"azimuth must be a finite number of degrees, got {azimuth!r}")
+    if not (isinstance(altitude, (int, float)) and -90.0 <= altitude <= 90.0):
+        raise InputError(f"altitude must be in -90..90 degrees, got {altitude!r}")
+    return MODES.index(mode), GRADIENTS.index(g)
+
+
+class HillshadeModel:
+    """Hillshade of one raster's tiles; see :func:`hillshade` for the parameters."""
+
+    def __init__(self, cells: CellSizes, azimuth, altitude, mode, gradient, edges,
+                 pixel_aspect=False):
+        self.cells = cells
+        self.azimuth = float(azimuth)
+        self.altitude = float(altitude)
+        self.mode, self.gradient = _check(azimuth, altitude, mode, gradient)
+        self.edges = bool(edges)
+        self.pixel_aspect = bool(pixel_aspect)
+
+    def shade_tile(self, z, tile):
+        r0, r1, c0, c1 = tile.core_in_read
+        out = np.empty((r1 - r0, c1 - c0))
+        _hillshade_kernel(z, self.cells.dx, self.cells.dy, tile.read[0], r0, r1, c0, c1,
+                          self.azimuth, self.altitude, self.mode, self.gradient, self.edges,
+                          self.pixel_aspect, out)
+        return out.astype(np.float32)
+
+    def to_byte(self, intensity):
+        """gdaldem's byte value: ``1 + 254 I`` (``255 I`` for igor), 0 = nodata."""
+        k, b = (255.0, 0.0) if MODES[self.mode] == "igor" else (254.0, 1.0)
+        v = np.floor(np.clip(intensity, 0.0, 1.0) * k + b + 0.5)
+        return np.where(np.isnan(intensity), BYTE_NODATA, v).astype(np.uint8)
+
+
+def hillshade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, mode="standard",
+              gradient="horn", edges=True, nodata=None, zfactor=1.0, workers=None,
+              tile_size=512) -> np.ndarray:
+    """Local hillshade intensity (0..1, float32, NaN = nodata), as gdaldem computes it.
+
+    Parameters
+    ----------
+    elevation : 2-D array (row 0 = north)
+    cellsize : (dx, dy) ground metres, numbers or one value per row
+    azimuth, altitude : light direction, degrees (``multidirectional`` ignores
+        ``azimuth``; ``igor`` ignores ``altitude``, as in gdaldem)
+    mode : "standard", "combined", "multidirectional" or "igor"
+    gradient : "horn" or "zevenbergenthorne"
+    edges : compute edge cells by extrapolation (gdaldem ``-compute_edges``)
+    zfactor : metres per elevation unit
+
+    ``1 + 254 * I`` is gdaldem's byte value (``255 * I`` for igor).
+    """
+    z = np.asarray(elevation)
+    if z.ndim != 2 or z.size == 0:
+        raise InputError("elevation must be a non-empty 2-D array")
+    model = HillshadeModel(_cellsizes_from_arg(cellsize, z.shape[0]), azimuth, altitude, mode,
+                           gradient, edges)
+    zm = z.astype(np.float64) * zfactor
+    zm[~np.isfinite(zm)] = np.nan
+    if nodata is not None and not math.isnan(nodata):
+        zm[z == nodata] = np.nan
+    out = np.empty(z.shape, dtype=np.float32)
+    tiles = fixed_halo_tiles(z.shape, tile_size, 1)
+
+    def write(tile, data):
+        r0, r1, c0, c1 = tile.core
+        out[r0:r1, c0:c1] = data
+
+    def read(tile):
+        r0, r1, c0, c1 = tile.read
+        return zm[r0:r1, c0:c1]
+
+    run_tiles(tiles, read, model.shade_tile, write, workers or default_workers())
+    return out
+
+
+def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="standard",
+                   gradient="horn", edges=True, zfactor=None, scale=None, dtype="uint8",
+                   creation_options=None, overwrite=False, workers=None, tile_size=512,
+                   progress=None) -> RunReport:
+    """Hillshade the DEM ``src`` into a GeoTIFF ``dst`` on its grid.
+
+    ``dtype="uint8"`` writes gdaldem's bytes (1..255, nodata 0);
+    ``"float32"`` the intensity 0..1 (nodata NaN), for combining with other
+    layers. ``zfactor=None`` takes the vertical unit from the band's
+    metadata. ``scale`` (gdaldem ``-s``) replaces the ground cell sizes by
+    the pixel size times ``scale``, as gdaldem does.
+    """
+    if dtype not in rio_io.DTYPES:
+        raise InputError(f"dtype must be one of {', '.join(rio_io.DTYPES)}, got {dtype!r}")
+    if scale is not None and not (math.isfinite(scale) and scale > 0):
+        raise InputError(f"scale must be a positive number, got {scale}")
+    if zfactor is not None and not (math.isfinite(zfactor) and zfactor > 0):
+        raise InputError(f"zfactor must be a positive number, got {zfactor}")
+    _check(azimuth, altitude, mode, gradient)
+    rio_io.check_output_path(dst, src, overwrite)
+    t0 = time.perf_counter()
+    with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
+        grid = dem.grid
+        if scale is None:
+            cells = cell_sizes(grid)
+        else:
+            t = grid.transform
+            rows = grid.shape[0]
+            cells = CellSizes(np.full(rows, abs(t.a) * scale), np.full(rows, abs(t.e) * scale),
+                              "given", f"pixel size x {scale:g} (gdaldem -s)")
+        if zfactor is None:
+            factor, znote = vertical_scale(dem.dataset.units[dem.band - 1])
+            zfactor = factor or 1.0
+        else:
+            znote = f"elevations x {zfactor:g} (--zfactor)"
+        model = HillshadeModel(cells, azimuth, altitude, mode, gradient, edges,
+                               pixel_aspect=scale is not None)
+        tiles = fixed_halo_tiles(grid.shape, tile_size, 1)
+        if dtype == "uint8":
+            nodata, encode = BYTE_NODATA, model.to_byte
+        else:
+            nodata, encode = float("nan"), None
+        report = RunReport({"azimuth": azimuth, "altitude": altitude, "mode": mode,
+                            "gradient": _ALIASES[str(gradient).lower()], "edges": edges,
+                            "zfactor": zfactor}, grid.shape, cells.note, len(tiles),
+                           (1, 1, 1, 1), None, output=dst, notes=[znote])
+        tiles_to_file(dem, dst, tiles, model.shade_tile, dtype=dtype, nodata=nodata,
+                      creation_options=creation_options, zscale=zfactor,
+                      workers=workers or default_workers(), progress=progress, encode=encode)
+    report.seconds = time.perf_counter() - t0
+    return report
