@@ -18,7 +18,7 @@ from .engine import default_workers, run_tiles
 from .errors import DemshadeWarning, InputError
 from .grid import CellSizes, cell_sizes, vertical_scale
 from .shader import METHODS, ShadowModel
-from .sun import Sun
+from .sun import Light, Sun
 from .tiling import core_windows, plan_tiles
 
 DEFAULT_TILE = 512
@@ -41,7 +41,7 @@ EARTH_RADIUS = 6371008.8
 class Options:
     """Resolved shading options (what actually runs)."""
 
-    sun: Sun
+    lights: list
     method: str
     rays: int | None
     step: float
@@ -52,10 +52,19 @@ class Options:
     near: int = 8
     passes: int = 4
     curvature: bool | None = None
+    lambert: bool = False
+
+    @property
+    def sun(self) -> Sun:
+        """The first (usually only) light's sun."""
+        return self.lights[0].sun
 
     def describe(self) -> dict:
         return {"azimuth": self.sun.azimuth, "altitude": self.sun.altitude,
-                "sun_diameter": self.sun.sun_diameter, "method": self.method,
+                "sun_diameter": self.sun.sun_diameter,
+                "lights": [{"azimuth": x.sun.azimuth, "altitude": x.sun.altitude,
+                            "weight": x.weight} for x in self.lights],
+                "lambert": self.lambert, "method": self.method,
                 "rays": self.rays if self.rays is not None else "analytic",
                 "step": self.step, "near": self.near, "passes": self.passes,
                 "maxsearch": None if math.isinf(self.maxsearch) else self.maxsearch,
@@ -75,13 +84,19 @@ class RunReport:
     seconds: float = 0.0
     output: str | None = None
     notes: list = field(default_factory=list)
+    sun: str | None = None
 
 
 def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10,
                     maxsearch=None, step=None, method=None, quality="default", zscale=None,
-                    tile_size=None, workers=None, curvature=None) -> Options:
-    """Validate user-facing parameters and fill in preset defaults."""
-    sun = Sun(azimuth, altitude, sun_diameter)
+                    tile_size=None, workers=None, curvature=None, lights=None,
+                    lambert=False) -> Options:
+    """Validate user-facing parameters and fill in preset defaults.
+
+    ``lights``, a list of ``(azimuth, altitude)`` or ``(azimuth, altitude,
+    weight)``, replaces ``azimuth`` and ``altitude`` with several suns.
+    """
+    lights = _lights(lights, azimuth, altitude, sun_diameter)
     if quality not in QUALITY:
         raise InputError(f"unknown quality {quality!r}; choose one of {', '.join(QUALITY)}")
     preset = QUALITY[quality]
@@ -95,6 +110,10 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
             method = "exact"  # the sweep cannot stop early
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if method == "local":
+        if maxsearch is not None:
+            raise InputError("the local method reaches one cell; it takes no maxsearch")
+        ms = 1.0
     if method == "sweep" and math.isfinite(ms):
         raise InputError("the sweep method has unlimited reach; use --method exact, march "
                          "or reference with --maxsearch")
@@ -118,9 +137,32 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
         raise InputError(f"workers must be at least 1, got {workers}")
     if curvature not in (None, True, False):
         raise InputError(f"curvature must be None (auto), True or False, got {curvature!r}")
-    return Options(sun, method, None if rays is None else int(rays), float(step), ms,
+    if lambert not in (True, False):
+        raise InputError(f"lambert must be True or False, got {lambert!r}")
+    return Options(lights, method, None if rays is None else int(rays), float(step), ms,
                    None if zscale is None else float(zscale), int(tile_size), int(workers), int(preset["near"]),
-                   int(preset["passes"]), curvature)
+                   int(preset["passes"]), curvature, bool(lambert))
+
+
+def _lights(lights, azimuth, altitude, sun_diameter) -> list:
+    if lights is None:
+        return [Light(Sun(azimuth, altitude, sun_diameter))]
+    out = []
+    for item in lights:
+        if isinstance(item, Light):
+            out.append(item)
+            continue
+        try:
+            values = [float(v) for v in item]
+        except (TypeError, ValueError):
+            raise InputError(f"a light is (azimuth, altitude[, weight]), got {item!r}") from None
+        if len(values) not in (2, 3):
+            raise InputError(f"a light is (azimuth, altitude[, weight]), got {item!r}")
+        out.append(Light(Sun(values[0], values[1], sun_diameter),
+                         values[2] if len(values) == 3 else 1.0))
+    if not out:
+        raise InputError("give at least one light")
+    return out
 
 
 def curvature_coefficient(opts: Options, cells: CellSizes, shape, reach_m):
@@ -139,7 +181,7 @@ def curvature_coefficient(opts: Options, cells: CellSizes, shape, reach_m):
     extent = math.hypot(float(cells.dy.sum()), float(cells.dx.mean()) * shape[1])
     longest = min(reach_m if reach_m is not None else 0.0, extent,
                   opts.maxsearch * float(max(cells.dx.max(), cells.dy.max())))
-    sd = opts.sun.sun_diameter
+    sd = min(x.sun.sun_diameter for x in opts.lights)
     spacing = (sd / opts.rays if opts.rays else sd / 100.0) if sd > 0 else 0.01
     tilt = math.degrees(c * longest)
     if opts.curvature is False:
@@ -169,13 +211,13 @@ def _cellsizes_from_arg(cellsize, rows) -> CellSizes:
 
 
 def _plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
-    model = ShadowModel(opts.sun, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
+    model = ShadowModel(opts.lights, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
                         rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch,
-                        near=opts.near, passes=opts.passes)
+                        near=opts.near, passes=opts.passes, lambert=opts.lambert)
     reach = _reach(zmax, minima, model.tan_low)
     model.curv, note = curvature_coefficient(opts, cells, shape, reach)
     tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
-                       cells.dx, cells.dy, opts.maxsearch)
+                       cells.dx, cells.dy, opts.maxsearch, min_halo=1 if opts.lambert else 0)
     # fewer tiles than workers: each tile shares out its own work
     model.inner = max(1, opts.workers // len(tiles)) if len(tiles) < opts.workers else 1
     return model, tiles, reach, note
@@ -223,8 +265,8 @@ def _reach(zmax, minima, tan_low):
 
 def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_diameter=0.533,
           rays=10, maxsearch=None, step=None, method=None, quality="default", nodata=None,
-          zscale=1.0, tile_size=None, workers=None, curvature=None,
-          progress=None) -> np.ndarray:
+          zscale=1.0, tile_size=None, workers=None, curvature=None, lights=None,
+          lambert=False, progress=None) -> np.ndarray:
     """Soft cast shadows of a sun over a height field.
 
     Parameters
@@ -248,7 +290,7 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
         Longest shadow ray in cells; ``None`` = unlimited (raster edge).
     step : float or None
         March step in cells for the ``reference`` and ``march`` methods.
-    method : {"reference", "march", "sweep"} or None
+    method : {"reference", "march", "exact", "sweep", "local"} or None
         Kernel; ``None`` = from ``quality``.
     quality : {"draft", "default", "exact"}
         Preset for method and step.
@@ -261,6 +303,12 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
     curvature : bool or None
         Earth curvature and refraction (k = 0.13): ``None`` applies it when
         the scene needs it (see :func:`curvature_coefficient`).
+    lights : list of (azimuth, altitude[, weight]) or None
+        Several suns instead of ``azimuth``/``altitude``: the result is the
+        weighted mean of their intensities; one horizon per distinct azimuth.
+    lambert : bool
+        Multiply each light by the cosine of its incidence angle on the
+        (Horn) slope: an absolute cosine, 1 only on ground facing the sun.
     progress : callable(done, total) or None
         Called after each tile.
 
@@ -285,7 +333,7 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
     opts = resolve_options(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
                            rays=rays, maxsearch=maxsearch, step=step, method=method,
                            quality=quality, zscale=zscale, tile_size=tile_size, workers=workers,
-                           curvature=curvature)
+                           curvature=curvature, lights=lights, lambert=lambert)
     cells = _cellsizes_from_arg(cellsize, z.shape[0])
     zm = z.astype(np.float64) * (opts.zscale or 1.0)
     zm[~np.isfinite(zm)] = np.nan
@@ -321,7 +369,7 @@ def _nanmin(a):
 
 def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "float32",
                creation_options: dict | None = None, overwrite: bool = False, progress=None,
-               on_plan=None, **kwargs) -> RunReport:
+               on_plan=None, when=None, **kwargs) -> RunReport:
     """Shade the DEM ``src`` into a georeferenced GeoTIFF ``dst``.
 
     ``band=None`` shades a single-band DEM and refuses a multi-band one.
@@ -334,14 +382,23 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     has the input's CRS, transform, size and nodata (see
     :func:`demshade.io.output_nodata`); ``dtype="uint8"`` writes 0..254 with
     255 = nodata. ``on_plan(report)`` is called once the tiles are planned.
+    ``when`` (an aware datetime or ISO 8601 text) places the sun from the
+    date, time and the DEM's centre instead of ``azimuth``/``altitude``
+    (see :func:`sun_at`).
     """
     if dtype not in rio_io.DTYPES:
         raise InputError(f"dtype must be one of {', '.join(rio_io.DTYPES)}, got {dtype!r}")
     opts = resolve_options(**kwargs)
     rio_io.check_output_path(dst, src, overwrite)
     t0 = time.perf_counter()
+    sun_note = None
     with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
         grid = dem.grid
+        if when is not None:
+            if kwargs.get("lights"):
+                raise InputError("give either a time or lights, not both")
+            az, alt, sun_note = sun_at(dem, when, opts.sun.sun_diameter)
+            opts = resolve_options(**{**kwargs, "azimuth": az, "altitude": alt})
         cells = cell_sizes(grid)
         if opts.zscale is None:
             factor, znote = vertical_scale(dem.dataset.units[dem.band - 1])
@@ -371,6 +428,9 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         halo_max = tuple(max(t.halo[k] for t in tiles) for k in range(4))
         report = RunReport(opts.describe(), grid.shape, cells.note, len(tiles), halo_max,
                            reach, output=dst, notes=[znote, note])
+        if sun_note:
+            report.notes.insert(0, sun_note)
+            report.sun = sun_note
         if on_plan:
             on_plan(report)
         encode = rio_io.to_uint8 if dtype == "uint8" else None
@@ -399,3 +459,29 @@ def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, 
             sink.write(tile.core, data)
 
         run_tiles(tiles, lambda t: dem.read(t.read, zscale), compute, write, workers, progress)
+
+
+def sun_at(dem, when, sun_diameter: float = 0.533) -> tuple[float, float, str]:
+    """The sun over the DEM's centre at ``when``: grid azimuth, altitude and a note.
+
+    The position is NREL SPA's (:mod:`demshade.solar`) with refraction for
+    the standard atmosphere at the centre cell's elevation; the azimuth is
+    turned from true to grid north by the meridian convergence there.
+    """
+    from . import solar
+
+    if isinstance(when, str):
+        when = solar.parse_time(when)
+    rows, cols = dem.grid.shape
+    x, y = dem.grid.transform * (cols / 2.0, rows / 2.0)
+    lon, lat = solar.lonlat_of(dem.grid.crs, x, y)
+    zc = dem.read((rows // 2, rows // 2 + 1, cols // 2, cols // 2 + 1))[0, 0]
+    elev = float(zc) if np.isfinite(zc) else 0.0
+    az_true, alt = solar.sun_position(when, lon, lat, elev)
+    conv = solar.grid_convergence(dem.grid.crs, x, y)
+    az = (az_true + conv) % 360.0
+    note = (f"sun at {when.isoformat()} over lon {lon:.5f} lat {lat:.5f}: azimuth "
+            f"{az_true:.3f} (true), {az:.3f} (grid), altitude {alt:.3f} deg (refracted)")
+    if alt + 0.5 * sun_diameter <= 0:
+        note += "; below the horizon, so everything is in shadow"
+    return az, alt, note

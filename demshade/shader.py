@@ -17,6 +17,15 @@ Methods
 ``sweep``
     The O(n) convex-hull sweep along sun-aligned lines for the far field,
     ``exact`` for the nearest ``near`` rows; unlimited reach only.
+``local``
+    The background article's local raytraced slope: rays over -90..90 deg
+    toward the light, one grid unit long (no cast shadows at all).
+
+Several lights are a weighted mean of their intensities. A horizon depends
+on the azimuth only, so it is computed once per distinct azimuth and shared
+by every light (and every altitude) that needs it. ``lambert`` multiplies
+each light's intensity by the cosine of its incidence angle on the Horn
+slope (absolute, not rescaled).
 """
 
 from __future__ import annotations
@@ -28,23 +37,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels.intensity import count_lit_rays, disc_lit_fraction
+from .kernels.local import hillshade as _hillshade, local_rays
 from .kernels.raymarch import (exact_horizon, exact_horizon_uniform, march_horizon,
                                raymarch_shade)
 from .kernels.sweep import sweep_horizon
 from .paths import march_directions, plan_sweep
-from .sun import Sun
+from .sun import Light
 from .tiling import Tile
 
-METHODS = ("reference", "march", "exact", "sweep")
+METHODS = ("reference", "march", "exact", "sweep", "local")
 
 
 @dataclass
 class ShadowModel:
-    """Everything needed to shade tiles of one raster under one sun.
+    """Everything needed to shade tiles of one raster under its lights.
 
     Parameters
     ----------
-    sun : Sun
+    lights : list of Light
+        The suns and their weights; the result is their weighted mean.
     dx_row, dy_row : float64[rows]
         Ground cell sizes, metres, of every raster row.
     ncols : int
@@ -70,9 +81,11 @@ class ShadowModel:
     inner : int
         Threads for one tile's own work (when there are fewer tiles than
         workers); results do not depend on it.
+    lambert : bool
+        Multiply by the cosine of the incidence angle (Horn gradient).
     """
 
-    sun: Sun
+    lights: list
     dx_row: np.ndarray
     dy_row: np.ndarray
     ncols: int
@@ -85,17 +98,33 @@ class ShadowModel:
     passes: int = 1
     curv: float = 0.0
     inner: int = 1
+    lambert: bool = False
 
     def __post_init__(self):
         # parameters are validated once, for users, by ``api.resolve_options``
-        self.groups = self.sun.ray_groups(self.rays) if self.rays is not None else None
-        low = self.sun.lowest_lit_altitude(self.rays)
-        self.dark = low is None
-        self.tan_low = math.tan(math.radians(low)) if low is not None else math.inf
-        if self.rays is not None:
-            self.azimuths = [g.azimuth for g in self.groups]
-        else:
-            self.azimuths = self.sun.azimuths()
+        self.lights = [x if isinstance(x, Light) else Light(x) for x in self.lights]
+        self.groups, lows, needed = [], [], []
+        for light in self.lights:
+            sun = light.sun
+            groups = sun.ray_groups(self.rays) if self.rays is not None else None
+            low = sun.lowest_lit_altitude(self.rays)
+            if self.method == "local":
+                # local rays light every cell that is not under a wall: one unit of reach
+                low, groups = 0.0, None
+                azs = [sun.azimuth]
+            elif low is None:
+                azs = []
+            else:
+                azs = [g.azimuth for g in groups] if groups is not None else sun.azimuths()
+            self.groups.append(groups)
+            lows.append(low)
+            needed.append(azs)
+        self._needed = needed
+        lit = [low for low in lows if low is not None]
+        self._lit = [low is not None for low in lows]
+        self.dark = not lit
+        self.tan_low = math.tan(math.radians(min(lit))) if lit else math.inf
+        self.azimuths = sorted({az for azs in needed for az in azs})
         self._dirs = {az: march_directions(self.dx_row, self.dy_row, az) for az in self.azimuths}
         self._uniform = bool(np.all(self.dx_row == self.dx_row[0])
                              and np.all(self.dy_row == self.dy_row[0]))
@@ -183,34 +212,66 @@ class ShadowModel:
         """
         r0, r1, c0, c1 = tile.core_in_read
         core = z[r0:r1, c0:c1]
-        if self.dark:
-            return np.where(np.isnan(core), np.float32(np.nan), np.float32(0.0)).astype(np.float32)
+        total = np.zeros(core.shape)
+        if not self.dark:
+            horizons = {}
+            if self.method not in ("reference", "local"):
+                # one horizon per distinct azimuth, shared by all lights that need it
+                horizons = {az: self._horizon(z, tile, az) for az in self.azimuths}
+            for k, light in enumerate(self.lights):
+                if not self._lit[k]:
+                    continue
+                one = self._light(z, tile, k, horizons)
+                if self.lambert:
+                    one *= self.incidence(z, tile, light.sun)
+                total += light.weight * one
+        total /= sum(light.weight for light in self.lights)
+        out = total.astype(np.float32)
+        out[np.isnan(core)] = np.nan
+        return out
+
+    def incidence(self, z, tile, sun) -> np.ndarray:
+        """Cosine of the sun's incidence angle on the Horn slope, clipped at 0."""
+        r0, r1, c0, c1 = tile.core_in_read
+        out = np.empty((r1 - r0, c1 - c0))
+        _hillshade(z, self.dx_row, self.dy_row, tile.read[0], r0, r1, c0, c1, sun.azimuth,
+                   min(sun.altitude, 90.0), 0, 0, True, False, out)
+        return out
+
+    def _light(self, z, tile, k, horizons) -> np.ndarray:
+        """Intensity 0..1 (float64) of light ``k`` alone over the tile's core."""
+        sun = self.lights[k].sun
+        r0, r1, c0, c1 = tile.core_in_read
         if self.method == "reference":
-            return self._reference(z, tile)
-        if self.rays is not None:
-            counts = np.zeros(core.shape)
-            for g in self.groups:
-                count_lit_rays(self._horizon(z, tile, g.azimuth), g.tan_alt, counts)
-            out = (counts / self.rays).astype(np.float32)
-            out[np.isnan(core)] = np.nan
+            return self._reference(z, tile, k).astype(np.float64)
+        if self.method == "local":
+            rr = slice(tile.read[0], tile.read[1])
+            vr, vc, mg = (a[rr] for a in self._dirs[sun.azimuth])
+            out = np.empty((r1 - r0, c1 - c0))
+            local_rays(z, vr, vc, mg, r0, r1, c0, c1, self.rays or 0, out)
             return out
-        hs = [self._horizon(z, tile, az) for az in self.azimuths]
-        sun = self.sun
-        out = np.empty(core.shape)
+        if self.rays is not None:
+            counts = np.zeros((r1 - r0, c1 - c0))
+            for g in self.groups[k]:
+                count_lit_rays(horizons[g.azimuth], g.tan_alt, counts)
+            return counts / self.rays
+        hs = [horizons[az] for az in self._needed[k]]
+        out = np.empty((r1 - r0, c1 - c0))
         back = hs[1] if len(hs) > 1 else hs[0]
         disc_lit_fraction(hs[0], back, len(hs) > 1, math.radians(sun.altitude),
                           math.radians(sun.radius), out)
-        return out.astype(np.float32)
+        return out
 
-    def _reference(self, z, tile):
+    def _reference(self, z, tile, k):
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])
-        vr = np.stack([self._dirs[g.azimuth][0][rr] for g in self.groups])
-        vc = np.stack([self._dirs[g.azimuth][1][rr] for g in self.groups])
-        mg = np.stack([self._dirs[g.azimuth][2][rr] for g in self.groups])
-        ray_dir = np.concatenate([np.full(g.tan_alt.size, k, dtype=np.int64)
-                                  for k, g in enumerate(self.groups)])
-        ray_tan = np.concatenate([g.tan_alt for g in self.groups])
+        groups = self.groups[k]
+        vr = np.stack([self._dirs[g.azimuth][0][rr] for g in groups])
+        vc = np.stack([self._dirs[g.azimuth][1][rr] for g in groups])
+        mg = np.stack([self._dirs[g.azimuth][2][rr] for g in groups])
+        ray_dir = np.concatenate([np.full(g.tan_alt.size, n, dtype=np.int64)
+                                  for n, g in enumerate(groups)])
+        ray_tan = np.concatenate([g.tan_alt for g in groups])
         out = np.empty((r1 - r0, c1 - c0), dtype=np.float32)
         raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, self.rays, self.step, self.maxsearch,
                        self.zmax, self.curv, r0, r1, c0, c1, out)

@@ -217,6 +217,21 @@ class Sun:
         return out
 
 
+@dataclass(frozen=True)
+class Light:
+    """One light of a scene: a :class:`Sun` and its weight in the weighted mean."""
+
+    sun: Sun
+    weight: float = 1.0
+
+    def __post_init__(self):
+        w = self.weight
+        if not isinstance(w, (int, float, np.floating, np.integer)) or not (math.isfinite(w)
+                                                                            and w > 0):
+            raise InputError(f"a light's weight must be a positive number, got {w!r}")
+        object.__setattr__(self, "weight", float(w))
+
+
 def _tand(deg: np.ndarray) -> np.ndarray:
     t = np.tan(np.radians(deg))
     return np.where(deg >= 90.0, np.inf, t)

@@ -16,6 +16,16 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
               help="Sun azimuth, degrees clockwise from north (315 = NW light).")
 @click.option("-e", "--altitude", default=45.0, show_default=True,
               type=click.FloatRange(-90, 90), help="Sun altitude above the horizon, degrees.")
+@click.option("--light", "lights", multiple=True, metavar="AZ,ALT[,WEIGHT]",
+              help="A light source; repeat for several (output = weighted mean; one horizon "
+                   "per distinct azimuth). Replaces --azimuth/--altitude.")
+@click.option("--time", "when", default=None, metavar="ISO8601",
+              help="Place the sun from date and time at the DEM's centre, e.g. "
+                   "2026-06-21T08:00:00-05:00 or ...Z (NREL SPA with refraction; the azimuth "
+                   "is turned to grid north). Replaces --azimuth/--altitude.")
+@click.option("--lambert", is_flag=True,
+              help="Multiply by the cosine of the sun's incidence angle on the slope "
+                   "(absolute, not rescaled to the scene's maximum).")
 @click.option("--sun-diameter", default=0.533, show_default=True,
               type=click.FloatRange(0, 20), help="Angular diameter of the sun, degrees "
               "(0 = point light, hard shadows).")
@@ -27,11 +37,13 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
 @click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
               show_default=True, help="Speed/accuracy preset: draft and default use the sweep, exact "
               "the exact trace (see README, Accuracy and speed).")
-@click.option("--method", type=click.Choice(["reference", "march", "exact", "sweep"]),
+@click.option("--method", type=click.Choice(["reference", "march", "exact", "sweep", "local"]),
               default=None,
               help="Kernel: reference = one stepped march per ray (the oracle); march = one "
                    "stepped march per cell; exact = per-patch exact trace per cell; sweep = "
-                   "O(n) hull sweep + exact near field. Default: from --quality.")
+                   "O(n) hull sweep + exact near field; local = rays over -90..90 deg with a "
+                   "one-cell reach (the article's local slope shading, no cast shadows). "
+                   "Default: from --quality.")
 @click.option("--maxsearch", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Longest shadow ray, cells (default: unlimited, to the raster edge).")
 @click.option("--step", type=click.FloatRange(min=0, min_open=True, max=4), default=None,
@@ -56,9 +68,9 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
 @verbose_opt
 @quiet_opt
 @click.pass_context
-def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, quality, method,
-          maxsearch, step, zscale, curvature, band, workers, tile_size, dtype, quicklook,
-          creation_options, overwrite, verbose, quiet):
+def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diameter, rays,
+          analytic, quality, method, maxsearch, step, zscale, curvature, band, workers, tile_size,
+          dtype, quicklook, creation_options, overwrite, verbose, quiet):
     """Cast soft shadows from the sun over DEM and write their intensity to OUTPUT.
 
     Each cell gets the fraction of the sun's disc it sees (1 = full sun, 0 =
@@ -71,6 +83,8 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
     Examples:
       demshade shade dem.tif -o shadow.tif --quicklook shadow.png
       demshade shade dem.tif -o dawn.tif --azimuth 90 --altitude 5
+      demshade shade dem.tif -o five.tif --light 315,30 --light 0,20,0.5 --light 270,45
+      demshade shade dem.tif -o s.tif --time 2026-06-21T08:00:00-05:00 --lambert
       demshade shade dem.tif -o s.tif --rays 32 --quality exact --overwrite
       demshade shade dem_ft.tif -o s.tif --zscale 0.3048 --dtype uint8 --co COMPRESS=LZW
     """
@@ -80,13 +94,24 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
     from .main import setup_logging
 
     setup_logging(ctx, verbose, quiet)
-    kwargs = dict(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
-                  rays=None if analytic else rays, maxsearch=maxsearch, step=step,
-                  method=method, quality=quality, zscale=zscale, tile_size=tile_size,
-                  workers=workers, curvature=curvature)
     try:
+        set_sun = [f"--{n}" for n in ("azimuth", "altitude")
+                   if ctx.get_parameter_source(n) != click.core.ParameterSource.DEFAULT]
+        if (lights or when) and set_sun:
+            raise InputError(f"{' and '.join(set_sun)} cannot be combined with "
+                             f"{'--light' if lights else '--time'}, which places the sun(s)")
+        if lights and when:
+            raise InputError("--light and --time both place the sun; give one of them")
+        parsed = [parse_light(text) for text in lights] or None
+        kwargs = dict(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
+                      rays=None if analytic else rays, maxsearch=maxsearch, step=step,
+                      method=method, quality=quality, zscale=zscale, tile_size=tile_size,
+                      workers=workers, curvature=curvature, lights=parsed, lambert=lambert)
         if analytic and method == "reference":
             raise InputError("--analytic needs --method march, exact or sweep")
+        if when is not None:
+            from ..solar import parse_time
+            when = parse_time(when)
         api.resolve_options(**kwargs)
         creation = parse_creation_options(creation_options)
     except InputError as e:
@@ -96,6 +121,8 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
 
     def on_plan(report):
         nonlocal bar
+        if report.sun and not quiet and not verbose:
+            click.echo(f"demshade: {report.sun}", err=True)
         if verbose:
             o = report.options
             reach = report.reach_m
@@ -119,7 +146,7 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
     try:
         report = api.shade_file(dem, output, band=band, dtype=dtype, creation_options=creation,
                                 overwrite=overwrite, progress=progress, on_plan=on_plan,
-                                **kwargs)
+                                when=when, **kwargs)
     finally:
         if bar is not None:
             bar.close()
@@ -128,6 +155,21 @@ def shade(ctx, dem, output, azimuth, altitude, sun_diameter, rays, analytic, qua
         write_quicklook(quicklook, read_intensity(output))
     if verbose:
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)
+
+
+def parse_light(text: str):
+    """``"AZ,ALT[,WEIGHT]"`` to a tuple of floats."""
+    from ..errors import InputError
+
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) not in (2, 3):
+        raise InputError(f"--light {text!r}: write AZIMUTH,ALTITUDE or AZIMUTH,ALTITUDE,WEIGHT "
+                         "in degrees (e.g. --light 315,30,2)")
+    return values
 
 
 def _fmt_reach(reach):
