@@ -53,6 +53,7 @@ class Options:
     passes: int = 4
     curvature: bool | None = None
     lambert: bool = False
+    horizon_floor: float | None = None
 
     @property
     def sun(self) -> Sun:
@@ -90,7 +91,7 @@ class RunReport:
 def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10,
                     maxsearch=None, step=None, method=None, quality="default", zscale=None,
                     tile_size=None, workers=None, curvature=None, lights=None,
-                    lambert=False) -> Options:
+                    lambert=False, horizon_floor=None) -> Options:
     """Validate user-facing parameters and fill in preset defaults.
 
     ``lights``, a list of ``(azimuth, altitude)`` or ``(azimuth, altitude,
@@ -141,7 +142,7 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
         raise InputError(f"lambert must be True or False, got {lambert!r}")
     return Options(lights, method, None if rays is None else int(rays), float(step), ms,
                    None if zscale is None else float(zscale), int(tile_size), int(workers), int(preset["near"]),
-                   int(preset["passes"]), curvature, bool(lambert))
+                   int(preset["passes"]), curvature, bool(lambert), horizon_floor)
 
 
 def _lights(lights, azimuth, altitude, sun_diameter) -> list:
@@ -213,7 +214,8 @@ def _cellsizes_from_arg(cellsize, rows) -> CellSizes:
 def _plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
     model = ShadowModel(opts.lights, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
                         rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch,
-                        near=opts.near, passes=opts.passes, lambert=opts.lambert)
+                        near=opts.near, passes=opts.passes, lambert=opts.lambert,
+                        horizon_floor=opts.horizon_floor)
     reach = _reach(zmax, minima, model.tan_low)
     model.curv, note = curvature_coefficient(opts, cells, shape, reach)
     tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
@@ -325,15 +327,21 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
     >>> s[2].tolist()                                   # its shadow runs 10 m east
     [1.0, 1.0, 1.0, 0.0, 0.0]
     """
+    opts = resolve_options(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
+                           rays=rays, maxsearch=maxsearch, step=step, method=method,
+                           quality=quality, zscale=zscale, tile_size=tile_size, workers=workers,
+                           curvature=curvature, lights=lights, lambert=lambert)
+    return shade_array(elevation, cellsize, opts, nodata=nodata, progress=progress)
+
+
+def shade_array(elevation, cellsize, opts: Options, *, nodata=None, progress=None,
+                tile_fn=None) -> np.ndarray:
+    """:func:`shade` with resolved options; ``tile_fn`` as in :func:`shade_file`."""
     z = np.asarray(elevation)
     if z.ndim != 2:
         raise InputError(f"elevation must be a 2-D array, got {z.ndim} dimensions")
     if z.size == 0:
         raise InputError("elevation is empty")
-    opts = resolve_options(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
-                           rays=rays, maxsearch=maxsearch, step=step, method=method,
-                           quality=quality, zscale=zscale, tile_size=tile_size, workers=workers,
-                           curvature=curvature, lights=lights, lambert=lambert)
     cells = _cellsizes_from_arg(cellsize, z.shape[0])
     zm = z.astype(np.float64) * (opts.zscale or 1.0)
     zm[~np.isfinite(zm)] = np.nan
@@ -357,7 +365,8 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
         r0, r1, c0, c1 = tile.core
         out[r0:r1, c0:c1] = data
 
-    run_tiles(tiles, read, model.shade_tile, write, opts.workers, progress)
+    run_tiles(tiles, read, tile_fn(model) if tile_fn else model.shade_tile, write, opts.workers,
+              progress)
     return out
 
 
@@ -369,7 +378,7 @@ def _nanmin(a):
 
 def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "float32",
                creation_options: dict | None = None, overwrite: bool = False, progress=None,
-               on_plan=None, when=None, **kwargs) -> RunReport:
+               on_plan=None, when=None, tile_fn=None, **kwargs) -> RunReport:
     """Shade the DEM ``src`` into a georeferenced GeoTIFF ``dst``.
 
     ``band=None`` shades a single-band DEM and refuses a multi-band one.
@@ -384,7 +393,9 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     255 = nodata. ``on_plan(report)`` is called once the tiles are planned.
     ``when`` (an aware datetime or ISO 8601 text) places the sun from the
     date, time and the DEM's centre instead of ``azimuth``/``altitude``
-    (see :func:`sun_at`).
+    (see :func:`sun_at`). ``tile_fn(model)``, for other products built on the
+    same horizons (:mod:`demshade.sky`), returns the per-tile function to run
+    instead of ``model.shade_tile``.
     """
     if dtype not in rio_io.DTYPES:
         raise InputError(f"dtype must be one of {', '.join(rio_io.DTYPES)}, got {dtype!r}")
@@ -434,7 +445,8 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         if on_plan:
             on_plan(report)
         encode = rio_io.to_uint8 if dtype == "uint8" else None
-        tiles_to_file(dem, dst, tiles, model.shade_tile, dtype=dtype, nodata=nodata,
+        compute = tile_fn(model) if tile_fn else model.shade_tile
+        tiles_to_file(dem, dst, tiles, compute, dtype=dtype, nodata=nodata,
                       creation_options=creation_options, zscale=opts.zscale,
                       workers=opts.workers, progress=progress, encode=encode)
     report.seconds = time.perf_counter() - t0

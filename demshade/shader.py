@@ -83,6 +83,10 @@ class ShadowModel:
         workers); results do not depend on it.
     lambert : bool
         Multiply by the cosine of the incidence angle (Horn gradient).
+    horizon_floor : float or None
+        Lowest horizon altitude of interest, degrees (default: the lowest
+        altitude that lights a cell). Horizons below it are reported as it,
+        and it sets the reach of the halos: the sky view uses 0.
     """
 
     lights: list
@@ -99,6 +103,7 @@ class ShadowModel:
     curv: float = 0.0
     inner: int = 1
     lambert: bool = False
+    horizon_floor: float | None = None
 
     def __post_init__(self):
         # parameters are validated once, for users, by ``api.resolve_options``
@@ -123,6 +128,8 @@ class ShadowModel:
         lit = [low for low in lows if low is not None]
         self._lit = [low is not None for low in lows]
         self.dark = not lit
+        if self.horizon_floor is not None:
+            lit = [self.horizon_floor]
         self.tan_low = math.tan(math.radians(min(lit))) if lit else math.inf
         self.azimuths = sorted({az for azs in needed for az in azs})
         self._dirs = {az: march_directions(self.dx_row, self.dy_row, az) for az in self.azimuths}
@@ -134,7 +141,7 @@ class ShadowModel:
                             for az in self.azimuths}
 
     # -- horizons -----------------------------------------------------------------
-    def _horizon(self, z: np.ndarray, tile: Tile, az: float) -> np.ndarray:
+    def horizon(self, z: np.ndarray, tile: Tile, az: float) -> np.ndarray:
         """Tangent of the horizon toward ``az`` over the tile's core."""
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])
@@ -217,7 +224,7 @@ class ShadowModel:
             horizons = {}
             if self.method not in ("reference", "local"):
                 # one horizon per distinct azimuth, shared by all lights that need it
-                horizons = {az: self._horizon(z, tile, az) for az in self.azimuths}
+                horizons = {az: self.horizon(z, tile, az) for az in self.azimuths}
             for k, light in enumerate(self.lights):
                 if not self._lit[k]:
                     continue

@@ -30,13 +30,13 @@ def test_lights_are_the_weighted_mean_of_single_runs(method):
 
 def test_one_horizon_per_distinct_azimuth(monkeypatch):
     calls = []
-    real = shader.ShadowModel._horizon
+    real = shader.ShadowModel.horizon
 
     def counting(self, z, tile, az):
         calls.append(az)
         return real(self, z, tile, az)
 
-    monkeypatch.setattr(shader.ShadowModel, "_horizon", counting)
+    monkeypatch.setattr(shader.ShadowModel, "horizon", counting)
     demshade.shade(Z, cellsize=CELL, lights=[(315, 10), (315, 30), (315, 60), (200, 20)],
                    tile_size=1024, curvature=False)
     assert sorted(calls) == [200.0, 315.0]

@@ -71,6 +71,8 @@ def cli(ctx):
 
 from .hillshade import hillshade  # noqa: E402
 from .shade import shade  # noqa: E402
+from .sky import sky  # noqa: E402
 
 cli.add_command(shade)
 cli.add_command(hillshade)
+cli.add_command(sky)

@@ -1,0 +1,73 @@
+"""``demshade sky``: sky-view factor (ambient sky light) from horizons in N azimuths."""
+
+import click
+
+from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_opt,
+                      verbose_opt, workers_opt)
+
+
+@click.command(short_help="Sky-view factor (sky light) of a DEM.")
+@click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
+@output_opt
+@click.option("-n", "--directions", default=16, show_default=True, type=click.IntRange(4, 360),
+              help="Azimuths to find the horizon in (360 k / N).")
+@click.option("--weighting", type=click.Choice(["svf", "cosine"]), default="svf",
+              show_default=True, help="svf = visible fraction of the sky's solid angle (RVT); "
+              "cosine = diffuse light from a uniform sky on a horizontal surface.")
+@click.option("--maxsearch", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Search radius, cells (default: unlimited, with the O(n) sweep).")
+@click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
+              show_default=True, help="Speed/accuracy preset, as for shade.")
+@click.option("--method", type=click.Choice(["march", "exact", "sweep"]), default=None,
+              help="Horizon kernel (default: from --quality; exact when --maxsearch is given).")
+@click.option("-z", "--zscale", default=None, type=click.FloatRange(min=0, min_open=True),
+              help="Metres per elevation unit. Default: from the band's unit metadata, else 1.")
+@click.option("--curvature/--no-curvature", default=None,
+              help="Force Earth curvature and refraction on or off (default: when it matters).")
+@band_opt
+@workers_opt
+@click.option("--tile-size", type=click.IntRange(16), default=512, show_default=True,
+              help="Tile edge, cells.")
+@click.option("--dtype", type=click.Choice(["float32", "uint8"]), default="float32",
+              show_default=True, help="float32 0..1, or uint8 0..254 with 255 = nodata.")
+@click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
+              help="Also write a grey preview image (.png, .jpg, .webp).")
+@creation_opt
+@overwrite_opt
+@verbose_opt
+@quiet_opt
+@click.pass_context
+def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zscale, curvature,
+        band, workers, tile_size, dtype, quicklook, creation_options, overwrite, verbose, quiet):
+    """Sky-view factor of DEM into OUTPUT: 1 on an open plain, less in valleys.
+
+    Horizons come from the same kernels as cast shadows, in N azimuths, with
+    unlimited reach by default (no search radius to tune).
+
+    \b
+    Examples:
+      demshade sky dem.tif -o svf.tif
+      demshade sky dem.tif -o svf.tif --directions 32 --weighting cosine
+      demshade sky dem.tif -o svf.tif --maxsearch 100 --quicklook svf.png
+    """
+    from ..errors import InputError
+    from ..io import parse_creation_options, read_intensity, write_quicklook
+    from ..sky import sky_file
+    from .main import setup_logging
+
+    setup_logging(ctx, verbose, quiet)
+    try:
+        creation = parse_creation_options(creation_options)
+    except InputError as e:
+        raise click.UsageError(str(e), ctx) from None
+    report = sky_file(dem, output, directions=directions, weighting=weighting,
+                      maxsearch=maxsearch, quality=quality, method=method, zscale=zscale,
+                      curvature=curvature, band=band, workers=workers, tile_size=tile_size,
+                      dtype=dtype, creation_options=creation, overwrite=overwrite)
+    if quicklook:
+        write_quicklook(quicklook, read_intensity(output))
+    if verbose:
+        for note in report.notes:
+            click.echo(f"demshade: {note}", err=True)
+        click.echo(f"demshade: {report.tiles} tiles; wrote {output} in {report.seconds:.2f} s",
+                   err=True)
