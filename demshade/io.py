@@ -101,6 +101,41 @@ def open_dem(path: str, band: int | None = 1):
         ds.close()
 
 
+@contextlib.contextmanager
+def open_raster(path: str, what: str = "raster"):
+    """Open any GDAL-readable raster for reading; :class:`InputError` if it is not one."""
+    if path != "-" and not path.startswith("/vsi") and not os.path.exists(path):
+        raise InputError(f"{path}: no such file; check the {what} path")
+    if os.path.isdir(path):
+        raise InputError(f"{path}: is a directory, not a {what} raster")
+    try:
+        ds = rasterio.open(path)
+    except RasterioError as e:
+        raise InputError(f"{path}: not a readable {what} raster ({_first_line(e)})") from None
+    try:
+        yield ds
+    finally:
+        ds.close()
+
+
+def output_profile_like(ds, creation: dict | None = None) -> dict:
+    """A GeoTIFF profile with ``ds``'s grid, band count, dtype and nodata, demshade's defaults."""
+    prof = output_profile(Grid(ds.transform, ds.crs, (ds.height, ds.width), ds.nodata),
+                          ds.dtypes[0], ds.nodata, None)
+    prof["count"] = ds.count
+    if ds.count == 3 and ds.dtypes[0] == "uint8":
+        prof["photometric"] = "RGB"
+    if not np.issubdtype(ds.dtypes[0], np.floating):
+        prof["predictor"] = "2"
+    prof.update(creation or {})
+    return prof
+
+
+def publish(tmp: str, dst: str):
+    """Rename a finished temporary file over ``dst`` with normal permissions."""
+    _publish(tmp, dst)
+
+
 def _publish(tmp: str, dst: str):
     """Give the finished temporary file normal permissions and rename it over ``dst``.
 
@@ -186,9 +221,11 @@ class AtomicRaster:
     left as it was.
     """
 
-    def __init__(self, dst: str, profile: dict):
+    def __init__(self, dst: str, profile: dict, count: int = 1, colorinterp=None, tags=None):
         self.dst = dst
-        self.profile = profile
+        self.profile = dict(profile, count=count)
+        self.colorinterp = colorinterp
+        self.tags = tags
         self.tmp = None
         self.ds = None
 
@@ -207,7 +244,20 @@ class AtomicRaster:
             self._discard()
             raise OutputError(f"{self.dst}: cannot create the output ({_first_line(e)}); "
                               "check --co options and free space") from None
+        if self.colorinterp is not None:
+            self.ds.colorinterp = self.colorinterp
+        if self.tags:
+            self.ds.update_tags(**self.tags)
         return self
+
+    def write_bands(self, window, data: np.ndarray):
+        """Write all bands ``data[band, rows, cols]`` of one window."""
+        r0, r1, c0, c1 = window
+        try:
+            self.ds.write(data, window=Window(c0, r0, c1 - c0, r1 - r0))
+        except (OSError, RasterioError) as e:
+            raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); check free space "
+                              "and permissions") from None
 
     def write(self, window, data: np.ndarray):
         r0, r1, c0, c1 = window

@@ -69,6 +69,7 @@ def cli(ctx):
     ctx.ensure_object(dict)
 
 
+from .composite import composite  # noqa: E402
 from .hillshade import hillshade  # noqa: E402
 from .shade import shade  # noqa: E402
 from .sky import sky  # noqa: E402
@@ -76,3 +77,4 @@ from .sky import sky  # noqa: E402
 cli.add_command(shade)
 cli.add_command(hillshade)
 cli.add_command(sky)
+cli.add_command(composite)

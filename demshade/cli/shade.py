@@ -5,8 +5,8 @@ import sys
 
 import click
 
-from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_opt,
-                      verbose_opt)
+from .options import (band_opt, composite_opts, creation_opt, output_opt, overwrite_opt,
+                      quiet_opt, verbose_opt)
 
 
 @click.command(short_help="Cast soft shadows over a DEM.")
@@ -63,6 +63,10 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
               show_default=True, help="float32 0..1, or uint8 0..254 with 255 = nodata.")
 @click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
               help="Also write a grey preview image (.png, .jpg, .webp; at most 2048 px).")
+@click.option("--over", "over", type=click.Path(dir_okay=False), default=None,
+              metavar="IMAGERY", help="Multiply the shadows onto this imagery: OUTPUT is then "
+              "the composite on the imagery's grid (see demshade composite).")
+@composite_opts
 @creation_opt
 @overwrite_opt
 @verbose_opt
@@ -70,7 +74,8 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
 @click.pass_context
 def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diameter, rays,
           analytic, quality, method, maxsearch, step, zscale, curvature, band, workers, tile_size,
-          dtype, quicklook, creation_options, overwrite, verbose, quiet):
+          dtype, quicklook, over, resampling, stretch, min_light, gamma, creation_options,
+          overwrite, verbose, quiet):
     """Cast soft shadows from the sun over DEM and write their intensity to OUTPUT.
 
     Each cell gets the fraction of the sun's disc it sees (1 = full sun, 0 =
@@ -87,6 +92,7 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
       demshade shade dem.tif -o s.tif --time 2026-06-21T08:00:00-05:00 --lambert
       demshade shade dem.tif -o s.tif --rays 32 --quality exact --overwrite
       demshade shade dem_ft.tif -o s.tif --zscale 0.3048 --dtype uint8 --co COMPRESS=LZW
+      demshade shade dem.tif --over imagery.tif -o shaded.tif --min-light 0.3
     """
     from .. import api
     from ..errors import InputError
@@ -144,9 +150,21 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
             bar.update(done - bar.n)
 
     try:
-        report = api.shade_file(dem, output, band=band, dtype=dtype, creation_options=creation,
-                                overwrite=overwrite, progress=progress, on_plan=on_plan,
-                                when=when, **kwargs)
+        if over:
+            from ..composite import shade_onto
+            if quicklook:
+                raise InputError("--quicklook shows the shadow map; with --over, write the "
+                                 "composite as .png instead")
+            report = shade_onto(dem, over, output, band=band, dtype=dtype,
+                                creation_options=creation, overwrite=overwrite,
+                                progress=progress, on_plan=on_plan, when=when,
+                                composite_kwargs=dict(resampling=resampling, stretch=stretch,
+                                                      min_light=min_light, gamma=gamma),
+                                **kwargs)
+        else:
+            report = api.shade_file(dem, output, band=band, dtype=dtype,
+                                    creation_options=creation, overwrite=overwrite,
+                                    progress=progress, on_plan=on_plan, when=when, **kwargs)
     finally:
         if bar is not None:
             bar.close()

@@ -1,0 +1,220 @@
+"""Multiply a shadow map onto imagery, on the imagery's own grid.
+
+The shadow raster (0..1 float, or demshade's uint8 0..254) is resampled onto
+the imagery's grid by GDAL's warper (a :class:`rasterio.vrt.WarpedVRT`, read
+window by window), then turned into a factor per pixel::
+
+    s' = (s - min) / (max - min)        if stretch  (the article's -normalize)
+    s' = m + (1 - m) s'                 floor m = min_light, so shadows are never black
+    f  = s' ** (1 / gamma)              gamma-correct multiply (see below)
+    out = imagery * f                   every band but alpha, in the imagery's dtype
+
+With ``gamma`` G the product is taken in linear light: decode the imagery
+with G, multiply by the shadow, encode again, which is ``imagery * s^(1/G)``;
+G = 1 (default) is a plain multiply, as ImageMagick's ``-compose multiply``
+in the background article; rayshader's ``add_shadow`` works in gamma 2.2.
+
+Kept from the imagery: dtype, band order, colour interpretation, nodata,
+alpha band, CRS and transform. Imagery nodata stays nodata; a shaded pixel
+that would land on the nodata value is moved one step off it. Where the
+shadow has no data (outside the DEM, DEM voids) the imagery is unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+
+import numpy as np
+
+from . import io as rio_io
+from .errors import InputError, OutputError
+
+RESAMPLING = ("nearest", "bilinear", "cubic", "cubic_spline", "lanczos", "average")
+IMAGE_EXTS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".webp": "WEBP"}
+BLOCK = 1024
+
+
+def shadow_factor(s: np.ndarray, *, smin=0.0, smax=1.0, stretch=False, min_light=0.0,
+                  gamma=1.0) -> np.ndarray:
+    """The multiplier for shadow values ``s`` (NaN = no shadow data -> 1)."""
+    f = np.asarray(s, dtype=np.float64)
+    if stretch and smax > smin:
+        f = (f - smin) / (smax - smin)
+    f = np.clip(f, 0.0, 1.0)
+    f = min_light + (1.0 - min_light) * f
+    if gamma != 1.0:
+        f = f ** (1.0 / gamma)
+    return np.where(np.isnan(f), 1.0, f)
+
+
+def check_params(resampling, min_light, gamma):
+    if resampling not in RESAMPLING:
+        raise InputError(f"unknown resampling {resampling!r}; choose one of "
+                         f"{', '.join(RESAMPLING)}")
+    if not (isinstance(min_light, (int, float)) and 0.0 <= min_light <= 1.0):
+        raise InputError(f"min-light must be between 0 and 1, got {min_light!r}")
+    if not (isinstance(gamma, (int, float)) and math.isfinite(gamma) and gamma > 0):
+        raise InputError(f"gamma must be a positive number, got {gamma!r}")
+
+
+def _shadow_range(shadow_ds) -> tuple[float, float]:
+    lo, hi = math.inf, -math.inf
+    for _, win in shadow_ds.block_windows(1):
+        a = _as_intensity(shadow_ds, shadow_ds.read(1, window=win, masked=True))
+        if a.count():
+            lo = min(lo, float(a.min()))
+            hi = max(hi, float(a.max()))
+    return (lo, hi) if lo <= hi else (0.0, 1.0)
+
+
+def _as_intensity(ds, a):
+    a = a.astype(np.float64)
+    return a / 254.0 if ds.dtypes[0] == "uint8" else a
+
+
+def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear", stretch=False,
+                   min_light=0.0, gamma=1.0, creation_options=None, overwrite=False) -> dict:
+    """Multiply ``shadow`` onto ``imagery`` into ``dst`` (GeoTIFF, or PNG/JPEG/WebP by extension).
+
+    Returns a summary dict (grid, bands, shadow range). See the module
+    docstring for the formula and what is kept.
+    """
+    import rasterio
+    from rasterio.enums import ColorInterp, Resampling
+    from rasterio.errors import RasterioError
+    from rasterio.vrt import WarpedVRT
+    from rasterio.windows import Window
+
+    check_params(resampling, min_light, gamma)
+    rio_io.check_output_path(dst, imagery, overwrite)
+    if os.path.exists(shadow) and os.path.exists(dst) and os.path.samefile(shadow, dst):
+        raise OutputError(f"{dst}: the output is the shadow input; choose another output path")
+    ext = os.path.splitext(dst)[1].lower()
+    if ext not in IMAGE_EXTS and ext not in (".tif", ".tiff"):
+        raise OutputError(f"{dst}: unknown output type {ext or '(no extension)'}; use .tif for "
+                          "a GeoTIFF or .png, .jpg, .webp for an image")
+    with rio_io.bounded_cache(), rio_io.open_raster(shadow, "shadow") as sds, \
+            rio_io.open_raster(imagery, "imagery") as ids:
+        if sds.crs is None or ids.crs is None:
+            raise InputError("the shadow and the imagery both need a CRS to be lined up; "
+                             "set one with gdal_edit.py -a_srs")
+        smin, smax = _shadow_range(sds) if stretch else (0.0, 1.0)
+        snd = sds.nodata
+        if snd is None and sds.dtypes[0] == "uint8":
+            snd = rio_io.UINT8_NODATA
+        vrt_kw = dict(crs=ids.crs, transform=ids.transform, width=ids.width, height=ids.height,
+                      resampling=Resampling[resampling], dtype="float32", nodata=np.nan)
+        if snd is not None:
+            vrt_kw["src_nodata"] = snd
+        try:
+            vrt = WarpedVRT(sds, **vrt_kw)
+        except RasterioError as e:
+            raise InputError(f"{shadow}: cannot be resampled onto {imagery}'s grid ({e})") from None
+        alpha = [k for k, ci in enumerate(ids.colorinterp) if ci == ColorInterp.alpha]
+        nodata = ids.nodata
+        info = np.iinfo(ids.dtypes[0]) if np.issubdtype(ids.dtypes[0], np.integer) else None
+        kw = dict(stretch=stretch, smin=smin, smax=smax, min_light=min_light, gamma=gamma)
+
+        def block(win):
+            s = vrt.read(1, window=win)
+            if sds.dtypes[0] == "uint8":
+                s = s / np.float32(254.0)
+            f = shadow_factor(s, **kw)
+            img = ids.read(window=win)
+            out = img.copy()
+            for b in range(ids.count):
+                if b in alpha:
+                    continue
+                v = img[b].astype(np.float64) * f
+                if info is not None:
+                    v = np.clip(np.rint(v), info.min, info.max)
+                v = v.astype(img.dtype)
+                if nodata is not None and not math.isnan(nodata):
+                    hole = img[b] == nodata
+                    bump = info is not None and nodata == info.min
+                    v = np.where((v == nodata) & ~hole, nodata + (1 if bump else -1), v)
+                    v = np.where(hole, img[b], v)
+                out[b] = v.astype(img.dtype)
+            return out
+
+        try:
+            if ext in IMAGE_EXTS:
+                arr = block(Window(0, 0, ids.width, ids.height))
+                mask = ids.dataset_mask()
+                _write_image(dst, arr, mask, alpha, ids.dtypes[0], IMAGE_EXTS[ext])
+            else:
+                profile = rio_io.output_profile_like(ids, creation_options)
+                with rio_io.AtomicRaster(dst, profile, count=ids.count,
+                                         colorinterp=ids.colorinterp) as sink:
+                    for r0 in range(0, ids.height, BLOCK):
+                        for c0 in range(0, ids.width, BLOCK):
+                            win = Window(c0, r0, min(BLOCK, ids.width - c0),
+                                         min(BLOCK, ids.height - r0))
+                            sink.write_bands((r0, r0 + win.height, c0, c0 + win.width),
+                                             block(win))
+        finally:
+            vrt.close()
+        return {"grid": (ids.height, ids.width), "crs": str(ids.crs), "bands": ids.count,
+                "dtype": ids.dtypes[0], "shadow_range": (smin, smax), "output": dst}
+
+
+def _write_image(dst, arr, mask, alpha, dtype, fmt):
+    """Bands to an 8-bit PNG/JPEG/WebP: first three (or one) bands, alpha from the mask."""
+    from PIL import Image
+
+    colour = [b for b in range(arr.shape[0]) if b not in alpha]
+    bands = colour[:3] if len(colour) >= 3 else colour[:1]
+    data = arr[bands].astype(np.float64)
+    valid = mask > 0
+    if dtype != "uint8":
+        # non-8-bit imagery: a 2..98 % stretch of each band over valid pixels
+        for k in range(data.shape[0]):
+            v = data[k][valid]
+            lo, hi = (np.percentile(v, [2, 98]) if v.size else (0.0, 1.0))
+            data[k] = (data[k] - lo) / (hi - lo if hi > lo else 1.0) * 255.0
+    data = np.clip(np.rint(data), 0, 255).astype(np.uint8)
+    mode = "RGB" if data.shape[0] == 3 else "L"
+    img = np.dstack(list(data)) if mode == "RGB" else data[0]
+    im = Image.fromarray(img, mode=mode)
+    if fmt != "JPEG" and not valid.all():
+        im.putalpha(Image.fromarray(np.where(valid, 255, 0).astype(np.uint8), mode="L"))
+    parent = os.path.dirname(os.path.abspath(dst))
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".", suffix=".part",
+                               dir=parent)
+    os.close(fd)
+    try:
+        im.save(tmp, format=fmt)
+        rio_io.publish(tmp, dst)
+    except (OSError, ValueError) as e:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise OutputError(f"{dst}: cannot write the image ({e})") from None
+
+
+def shade_onto(dem: str, imagery: str, dst: str, *, composite_kwargs=None, overwrite=False,
+               **shade_kwargs):
+    """Shade ``dem`` and multiply the result onto ``imagery`` into ``dst`` in one step.
+
+    The shadow map is a temporary file beside ``dst``, removed afterwards.
+    ``shade_kwargs`` go to :func:`demshade.shade_file`, ``composite_kwargs``
+    to :func:`composite_file`. Returns the shading report.
+    """
+    from .api import shade_file
+
+    ck = {"resampling": "bilinear", "min_light": 0.0, "gamma": 1.0, **(composite_kwargs or {})}
+    check_params(ck["resampling"], ck["min_light"], ck["gamma"])
+    rio_io.check_output_path(dst, imagery, overwrite)
+    parent = os.path.dirname(os.path.abspath(dst))
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".shadow.", suffix=".tif",
+                               dir=parent)
+    os.close(fd)
+    try:
+        report = shade_file(dem, tmp, overwrite=True, **shade_kwargs)
+        composite_file(tmp, imagery, dst, overwrite=overwrite, **(composite_kwargs or {}))
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    report.output = dst
+    return report
