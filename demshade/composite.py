@@ -81,7 +81,6 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
     Returns a summary dict (grid, bands, shadow range). See the module
     docstring for the formula and what is kept.
     """
-    import rasterio
     from rasterio.enums import ColorInterp, Resampling
     from rasterio.errors import RasterioError
     from rasterio.vrt import WarpedVRT
