@@ -6,6 +6,7 @@ Data flows one way: read (``io``) -> plan (``grid``, ``tiling``) -> shade
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import warnings
@@ -378,8 +379,13 @@ def _nanmin(a):
 
 def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "float32",
                creation_options: dict | None = None, overwrite: bool = False, progress=None,
-               on_plan=None, when=None, tile_fn=None, **kwargs) -> RunReport:
+               on_plan=None, when=None, tile_fn=None, tags=None, **kwargs) -> RunReport:
     """Shade the DEM ``src`` into a georeferenced GeoTIFF ``dst``.
+
+    ``dst`` may also be a list with one path per light of ``lights``: each
+    light is then written to its own file (not blended), with the horizons
+    of lights that share an azimuth computed once for all of them.
+    ``tags`` maps output paths to GeoTIFF metadata dicts.
 
     ``band=None`` shades a single-band DEM and refuses a multi-band one.
     ``kwargs`` are the shading parameters of :func:`shade` (``azimuth``,
@@ -400,7 +406,11 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     if dtype not in rio_io.DTYPES:
         raise InputError(f"dtype must be one of {', '.join(rio_io.DTYPES)}, got {dtype!r}")
     opts = resolve_options(**kwargs)
-    rio_io.check_output_path(dst, src, overwrite)
+    dsts = list(dst) if isinstance(dst, (list, tuple)) else [dst]
+    if isinstance(dst, (list, tuple)) and len(dsts) != len(opts.lights):
+        raise InputError(f"{len(dsts)} outputs for {len(opts.lights)} lights; give one per light")
+    for d in dsts:
+        rio_io.check_output_path(d, src, overwrite)
     t0 = time.perf_counter()
     sun_note = None
     with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
@@ -445,10 +455,16 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         if on_plan:
             on_plan(report)
         encode = rio_io.to_uint8 if dtype == "uint8" else None
-        compute = tile_fn(model) if tile_fn else model.shade_tile
-        tiles_to_file(dem, dst, tiles, compute, dtype=dtype, nodata=nodata,
-                      creation_options=creation_options, zscale=opts.zscale,
-                      workers=opts.workers, progress=progress, encode=encode)
+        if isinstance(dst, (list, tuple)):
+            compute_each = model.shade_tile_each
+        else:
+            compute = tile_fn(model) if tile_fn else model.shade_tile
+
+            def compute_each(z, t):
+                return [compute(z, t)]
+        tiles_to_files(dem, dsts, tiles, compute_each, dtype=dtype, nodata=nodata,
+                       creation_options=creation_options, zscale=opts.zscale,
+                       workers=opts.workers, progress=progress, encode=encode, tags=tags)
     report.seconds = time.perf_counter() - t0
     return report
 
@@ -461,16 +477,32 @@ def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, 
     nodata, which ``encode`` (or, by default, the float ``nodata`` value)
     turns into what is written. Written atomically (see :class:`io.AtomicRaster`).
     """
-    profile = rio_io.output_profile(dem.grid, dtype, nodata, creation_options)
-    with rio_io.AtomicRaster(dst, profile) as sink:
-        def write(tile, data):
-            if encode is not None:
-                data = encode(data)
-            elif nodata is not None and not math.isnan(nodata):
-                data = np.where(np.isnan(data), np.float32(nodata), data)
-            sink.write(tile.core, data)
+    tiles_to_files(dem, [dst], tiles, lambda z, t: [compute(z, t)], dtype=dtype, nodata=nodata,
+                   creation_options=creation_options, zscale=zscale, workers=workers,
+                   progress=progress, encode=encode)
 
-        run_tiles(tiles, lambda t: dem.read(t.read, zscale), compute, write, workers, progress)
+
+def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_options, zscale,
+                   workers, progress=None, encode=None, tags=None):
+    """:func:`tiles_to_file` for several outputs: ``compute_each`` returns one array per
+    output. All are written atomically and published only when every one is complete;
+    ``tags`` (one dict per output, or None) are written as GeoTIFF metadata."""
+    profile = rio_io.output_profile(dem.grid, dtype, nodata, creation_options)
+    with contextlib.ExitStack() as stack:
+        sinks = [stack.enter_context(rio_io.AtomicRaster(d, profile, tags=(tags or {})
+                                                         .get(d) if isinstance(tags, dict)
+                                                         else None)) for d in dsts]
+
+        def write(tile, datas):
+            for sink, data in zip(sinks, datas, strict=True):
+                if encode is not None:
+                    data = encode(data)
+                elif nodata is not None and not math.isnan(nodata):
+                    data = np.where(np.isnan(data), np.float32(nodata), data)
+                sink.write(tile.core, data)
+
+        run_tiles(tiles, lambda t: dem.read(t.read, zscale), compute_each, write, workers,
+                  progress)
 
 
 def sun_at(dem, when, sun_diameter: float = 0.533) -> tuple[float, float, str]:

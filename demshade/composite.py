@@ -75,11 +75,12 @@ def _as_intensity(ds, a):
 
 
 def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear", stretch=False,
-                   min_light=0.0, gamma=1.0, creation_options=None, overwrite=False) -> dict:
+                   min_light=0.0, gamma=1.0, creation_options=None, overwrite=False,
+                   tags=None) -> dict:
     """Multiply ``shadow`` onto ``imagery`` into ``dst`` (GeoTIFF, or PNG/JPEG/WebP by extension).
 
     Returns a summary dict (grid, bands, shadow range). See the module
-    docstring for the formula and what is kept.
+    docstring for the formula and what is kept. ``tags``: GeoTIFF metadata.
     """
     from rasterio.enums import ColorInterp, Resampling
     from rasterio.errors import RasterioError
@@ -146,7 +147,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
             else:
                 profile = rio_io.output_profile_like(ids, creation_options)
                 with rio_io.AtomicRaster(dst, profile, count=ids.count,
-                                         colorinterp=ids.colorinterp) as sink:
+                                         colorinterp=ids.colorinterp, tags=tags) as sink:
                     for r0 in range(0, ids.height, BLOCK):
                         for c0 in range(0, ids.width, BLOCK):
                             win = Window(c0, r0, min(BLOCK, ids.width - c0),

@@ -218,23 +218,48 @@ class ShadowModel:
         for nodata.
         """
         r0, r1, c0, c1 = tile.core_in_read
-        core = z[r0:r1, c0:c1]
-        total = np.zeros(core.shape)
-        if not self.dark:
-            horizons = {}
-            if self.method not in ("reference", "local"):
-                # one horizon per distinct azimuth, shared by all lights that need it
-                horizons = {az: self.horizon(z, tile, az) for az in self.azimuths}
-            for k, light in enumerate(self.lights):
-                if not self._lit[k]:
-                    continue
-                one = self._light(z, tile, k, horizons)
-                if self.lambert:
-                    one *= self.incidence(z, tile, light.sun)
+        total = np.zeros((r1 - r0, c1 - c0))
+        for light, one in zip(self.lights, self._each(z, tile), strict=True):
+            if one is not None:
                 total += light.weight * one
         total /= sum(light.weight for light in self.lights)
         out = total.astype(np.float32)
-        out[np.isnan(core)] = np.nan
+        out[np.isnan(z[r0:r1, c0:c1])] = np.nan
+        return out
+
+    def shade_tile_each(self, z: np.ndarray, tile: Tile) -> list:
+        """One intensity array (float32, NaN = nodata) per light, horizons shared.
+
+        For animation frames that differ only in altitude: one pass over the
+        data gives every frame.
+        """
+        r0, r1, c0, c1 = tile.core_in_read
+        hole = np.isnan(z[r0:r1, c0:c1])
+        outs = []
+        for one in self._each(z, tile):
+            o = np.zeros((r1 - r0, c1 - c0), dtype=np.float32) if one is None \
+                else one.astype(np.float32)
+            o[hole] = np.nan
+            outs.append(o)
+        return outs
+
+    def _each(self, z, tile):
+        """Per light: its intensity (float64) over the core, or None when it is dark."""
+        if self.dark:
+            return [None] * len(self.lights)
+        horizons = {}
+        if self.method not in ("reference", "local"):
+            # one horizon per distinct azimuth, shared by all lights that need it
+            horizons = {az: self.horizon(z, tile, az) for az in self.azimuths}
+        out = []
+        for k, light in enumerate(self.lights):
+            if not self._lit[k]:
+                out.append(None)
+                continue
+            one = self._light(z, tile, k, horizons)
+            if self.lambert:
+                one *= self.incidence(z, tile, light.sun)
+            out.append(one)
         return out
 
     def incidence(self, z, tile, sun) -> np.ndarray:

@@ -69,6 +69,7 @@ def cli(ctx):
     ctx.ensure_object(dict)
 
 
+from .animate import animate  # noqa: E402
 from .composite import composite  # noqa: E402
 from .hillshade import hillshade  # noqa: E402
 from .shade import shade  # noqa: E402
@@ -78,3 +79,4 @@ cli.add_command(shade)
 cli.add_command(hillshade)
 cli.add_command(sky)
 cli.add_command(composite)
+cli.add_command(animate)

@@ -1,0 +1,376 @@
+"""Animate the sun: one georeferenced frame per sun position, and GIF/WebP/APNG/MP4.
+
+Frames come from a full rotation of the azimuth (:func:`rotation`), an azimuth
+range (:func:`azimuth_range`), or the sun's path over a day
+(:func:`sun_path`, NREL SPA via :mod:`demshade.solar`; frames with the sun
+below the horizon are dark, not errors). Each frame is a GeoTIFF named in
+order (``frame_0001.tif`` ...), written atomically and tagged with what it
+shows, so :func:`animate` with ``resume=True`` skips frames that are already
+complete and correct.
+
+Work is shared where the physics allows: frames with the same azimuth (other
+altitudes) are shaded in one pass over the data, their horizons computed once.
+Frames run in parallel, each on a share of the worker threads.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import math
+import os
+import re
+import tempfile
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import io as rio_io
+from .api import resolve_options, shade_file, sun_at
+from .engine import default_workers
+from .errors import InputError, OutputError
+
+FRAME_TAG = "DEMSHADE_FRAME"
+ANIMATION_FORMATS = {"gif": "GIF", "webp": "WEBP", "apng": "PNG"}
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame: the sun's grid azimuth and altitude (degrees) and a caption."""
+
+    azimuth: float
+    altitude: float
+    label: str
+
+
+def _range(spec: str, what: str):
+    m = re.fullmatch(r"\s*(-?[\d.]+)\s*:\s*(-?[\d.]+)\s*:\s*([\d.]+)\s*", str(spec))
+    if not m:
+        raise InputError(f"{what} {spec!r}: write START:STOP:STEP in degrees, e.g. 0:360:10")
+    a, b, step = (float(x) for x in m.groups())
+    if step <= 0:
+        raise InputError(f"{what} {spec!r}: the step must be positive")
+    n = int(math.floor((b - a) / step + 1e-9)) + 1 if b >= a else 0
+    if n < 1:
+        raise InputError(f"{what} {spec!r}: STOP must not be below START")
+    if n > 100000:
+        raise InputError(f"{what} {spec!r}: {n} frames is too many")
+    return [a + k * step for k in range(n)]
+
+
+def rotation(frames: int, altitude: float, start: float = 0.0) -> list[Frame]:
+    """``frames`` azimuths evenly around the full circle (no repeated end frame)."""
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:
+        raise InputError(f"frames must be a whole number >= 1, got {frames!r}")
+    return [Frame((start + 360.0 * k / frames) % 360.0, altitude,
+                  f"azimuth {(start + 360.0 * k / frames) % 360.0:05.1f}")
+            for k in range(frames)]
+
+
+def azimuth_range(spec: str, altitudes) -> list[Frame]:
+    """Frames over ``START:STOP:STEP`` azimuths; ``altitudes`` one value or a list of the
+    same length (or a ``START:STOP:STEP`` string), broadcast against each other."""
+    azs = _range(spec, "--azimuths")
+    alts = _range(altitudes, "--altitudes") if isinstance(altitudes, str) else altitudes
+    alts = [float(alts)] if isinstance(alts, (int, float)) else list(alts)
+    if len(azs) == 1 and len(alts) > 1:
+        azs = azs * len(alts)
+    if len(alts) == 1:
+        alts = alts * len(azs)
+    if len(alts) != len(azs):
+        raise InputError(f"{len(azs)} azimuths and {len(alts)} altitudes: give the same number, "
+                         "or one of either")
+    return [Frame(a % 360.0, e, f"azimuth {a % 360.0:05.1f}  altitude {e:4.1f}")
+            for a, e in zip(azs, alts, strict=True)]
+
+
+def parse_every(text: str) -> dt.timedelta:
+    """``"10min"``, ``"30s"``, ``"1h"`` (or a bare number of minutes) to a timedelta."""
+    m = re.fullmatch(r"\s*([\d.]+)\s*(s|sec|min|m|h|hr)?\s*", str(text))
+    if not m or float(m.group(1)) <= 0:
+        raise InputError(f"--every {text!r}: write e.g. 10min, 30s or 1h")
+    v = float(m.group(1))
+    unit = m.group(2) or "min"
+    secs = v * {"s": 1, "sec": 1, "min": 60, "m": 60, "h": 3600, "hr": 3600}[unit]
+    return dt.timedelta(seconds=secs)
+
+
+def parse_tz(text: str | None) -> dt.tzinfo:
+    """A UTC offset (``-05:00``, ``+0530``, ``Z``) or an IANA zone name (``America/Denver``)."""
+    if text is None or str(text).upper() in ("Z", "UTC"):
+        return dt.timezone.utc
+    m = re.fullmatch(r"([+-])(\d{1,2}):?(\d{2})?", str(text).strip())
+    if m:
+        sign = -1 if m.group(1) == "-" else 1
+        return dt.timezone(sign * dt.timedelta(hours=int(m.group(2)),
+                                               minutes=int(m.group(3) or 0)))
+    try:
+        from zoneinfo import ZoneInfo
+        return ZoneInfo(str(text))
+    except Exception:  # noqa: BLE001 - any failure means an unknown zone
+        raise InputError(f"--tz {text!r}: give a UTC offset like -05:00 or a zone name like "
+                         "America/Denver") from None
+
+
+def sun_path(dem_path: str, date: str, start: str, stop: str, every: str, tz=None, *,
+             band=None, sun_diameter=0.533) -> list[Frame]:
+    """Frames along the sun's path over the DEM's centre on ``date`` (``YYYY-MM-DD``),
+    from ``start`` to ``stop`` (``HH:MM`` local to ``tz``, default UTC) every ``every``."""
+    zone = parse_tz(tz)
+    try:
+        day = dt.date.fromisoformat(str(date))
+        t0 = dt.time.fromisoformat(str(start))
+        t1 = dt.time.fromisoformat(str(stop))
+    except ValueError:
+        raise InputError(f"--date {date!r} --from {start!r} --to {stop!r}: write the date as "
+                         "YYYY-MM-DD and times as HH:MM") from None
+    a = dt.datetime.combine(day, t0, tzinfo=zone)
+    b = dt.datetime.combine(day, t1, tzinfo=zone)
+    if b < a:
+        raise InputError(f"--to {stop} is before --from {start}")
+    step = parse_every(every)
+    times = []
+    t = a
+    while t <= b + dt.timedelta(microseconds=1):
+        times.append(t)
+        t += step
+        if len(times) > 100000:
+            raise InputError("more than 100000 frames; use a longer --every")
+    frames = []
+    with rio_io.open_dem(dem_path, band) as dem:
+        for t in times:
+            az, alt, _ = sun_at(dem, t, sun_diameter)
+            frames.append(Frame(az, alt, f"{t.strftime('%Y-%m-%d %H:%M %Z').strip()}  "
+                                         f"sun {alt:5.1f} deg"))
+    return frames
+
+
+def frame_paths(frames_dir: str, n: int) -> list[str]:
+    width = max(4, len(str(n)))
+    return [os.path.join(frames_dir, f"frame_{k + 1:0{width}d}.tif") for k in range(n)]
+
+
+def _tag(frame: Frame, shading: dict, over) -> str:
+    return json.dumps({"azimuth": round(frame.azimuth, 9), "altitude": round(frame.altitude, 9),
+                       "shading": shading, "over": over}, sort_keys=True, default=str)
+
+
+def _complete(path: str, tag: str) -> bool:
+    """True when ``path`` is a readable frame made with exactly these parameters."""
+    import rasterio
+
+    try:
+        with rasterio.open(path) as ds:
+            return ds.tags().get(FRAME_TAG) == tag
+    except Exception:  # noqa: BLE001 - unreadable means incomplete
+        return False
+
+
+def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, composite_kwargs=None,
+            resume=False, overwrite=False, workers=None, band=None, dtype="float32",
+            creation_options=None, progress=None, **shade_kwargs) -> dict:
+    """Shade every frame into ``frames_dir``; returns ``{"frames": paths, "skipped": n}``.
+
+    ``shade_kwargs`` are :func:`demshade.shade_file`'s shading parameters
+    (``sun_diameter``, ``rays``, ``quality``, ``method``, ``lambert``, ...)
+    without ``azimuth``/``altitude``. ``over`` multiplies each frame onto an
+    imagery raster (the frames are then composites on its grid).
+    ``progress(done, total)`` is called after each frame.
+    """
+    from .composite import check_params, composite_file
+
+    if not frames:
+        raise InputError("no frames to make")
+    for key in ("azimuth", "altitude", "lights", "when"):
+        if key in shade_kwargs:
+            raise InputError(f"{key} is set per frame; do not pass it to animate")
+    ck = {"resampling": "bilinear", "min_light": 0.0, "gamma": 1.0, **(composite_kwargs or {})}
+    check_params(ck["resampling"], ck["min_light"], ck["gamma"])
+    resolve_options(**shade_kwargs, workers=workers)  # fail early on bad options
+    if os.path.exists(frames_dir) and not os.path.isdir(frames_dir):
+        raise OutputError(f"{frames_dir}: exists and is not a directory; give a frames folder")
+    os.makedirs(frames_dir, exist_ok=True)
+    paths = frame_paths(frames_dir, len(frames))
+    shading = {k: v for k, v in sorted(shade_kwargs.items()) if k not in ("tile_size",)}
+    shading["dtype"] = dtype
+    over_key = None if over is None else {"imagery": os.path.abspath(over), **ck}
+    tags = [_tag(f, shading, over_key) for f in frames]
+    todo = []
+    for k, (path, tag) in enumerate(zip(paths, tags, strict=True)):
+        if os.path.exists(path):
+            if resume and _complete(path, tag):
+                continue
+            if not (resume or overwrite):
+                raise OutputError(f"{path}: already exists; use --resume to keep finished "
+                                  "frames or --overwrite to redo them")
+        todo.append(k)
+    # frames sharing an azimuth are one pass over the data
+    groups: dict[float, list[int]] = {}
+    for k in todo:
+        groups.setdefault(round(frames[k].azimuth, 9), []).append(k)
+    jobs = list(groups.values())
+    workers = workers or default_workers()
+    parallel = max(1, min(workers, len(jobs)))
+    inner = max(1, workers // parallel)
+
+    def run(ks):
+        lights = [(frames[k].azimuth, frames[k].altitude) for k in ks]
+        if over is None:
+            shade_file(dem, [paths[k] for k in ks], lights=lights, band=band, dtype=dtype,
+                       creation_options=creation_options, overwrite=True, workers=inner,
+                       tags={paths[k]: {FRAME_TAG: tags[k]} for k in ks}, **shade_kwargs)
+            return ks
+        fd, tmp0 = tempfile.mkstemp(prefix=".frame.", suffix=".tif", dir=frames_dir)
+        os.close(fd)
+        tmps = [tmp0] + [tmp0[:-4] + f".{n}.tif" for n in range(1, len(ks))]
+        try:
+            shade_file(dem, tmps, lights=lights, band=band, dtype=dtype, overwrite=True,
+                       workers=inner, **shade_kwargs)
+            for k, tmp in zip(ks, tmps, strict=True):
+                composite_file(tmp, over, paths[k], overwrite=True,
+                               creation_options=creation_options, tags={FRAME_TAG: tags[k]},
+                               **ck)
+        finally:
+            for tmp in tmps:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+        return ks
+
+    done = len(frames) - len(todo)
+    if progress:
+        progress(done, len(frames))
+    if parallel == 1:
+        for ks in jobs:
+            run(ks)
+            done += len(ks)
+            if progress:
+                progress(done, len(frames))
+    else:
+        with ThreadPoolExecutor(parallel, thread_name_prefix="frame") as pool:
+            futures = [pool.submit(run, ks) for ks in jobs]
+            try:
+                for fut in as_completed(futures):
+                    done += len(fut.result())
+                    if progress:
+                        progress(done, len(frames))
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    return {"frames": paths, "skipped": len(frames) - len(todo), "passes": len(jobs)}
+
+
+# -- assembling an animation ---------------------------------------------------------
+def frame_image(path: str, size: int | None = None, stretch=None):
+    """A frame GeoTIFF as an 8-bit pillow image (grey shadows, or the composite's colours)."""
+    import rasterio
+    from PIL import Image
+    from rasterio.enums import ColorInterp
+
+    with rasterio.open(path) as ds:
+        if ds.count == 1:
+            a = rio_io.read_intensity(path)
+            img = Image.fromarray(np.where(np.isnan(a), 0, np.rint(np.clip(a, 0, 1) * 255))
+                                  .astype(np.uint8), mode="L")
+        else:
+            colour = [k for k, ci in enumerate(ds.colorinterp) if ci != ColorInterp.alpha][:3]
+            data = ds.read([k + 1 for k in colour]).astype(np.float64)
+            if ds.dtypes[0] != "uint8":
+                lo, hi = stretch if stretch is not None else image_stretch(path)
+                data = (data - lo[:, None, None]) / (hi - lo)[:, None, None] * 255.0
+            data = np.clip(np.rint(data), 0, 255).astype(np.uint8)
+            img = Image.fromarray(np.dstack(list(data)) if data.shape[0] == 3 else data[0])
+    if size and max(img.size) > size:
+        k = size / max(img.size)
+        img = img.resize((max(1, round(img.size[0] * k)), max(1, round(img.size[1] * k))),
+                         Image.Resampling.LANCZOS)
+    return img
+
+
+def image_stretch(path: str):
+    """2..98 % of each colour band over valid pixels (one stretch for all frames)."""
+    import rasterio
+
+    with rasterio.open(path) as ds:
+        data = ds.read(masked=True)
+    lo, hi = [], []
+    for band in data[:3]:
+        v = band.compressed()
+        a, b = np.percentile(v, [2, 98]) if v.size else (0.0, 1.0)
+        lo.append(a)
+        hi.append(b if b > a else a + 1.0)
+    return np.array(lo), np.array(hi)
+
+
+def _label(img, text):
+    from PIL import ImageDraw, ImageFont
+
+    img = img.convert("RGB")
+    draw = ImageDraw.Draw(img)
+    px = max(10, img.size[1] // 22)
+    try:
+        font = ImageFont.load_default(size=px)
+    except TypeError:  # pillow < 10.1: fixed bitmap font
+        font = ImageFont.load_default()
+    draw.text((px // 2, px // 2), text, fill=(255, 255, 255), font=font,
+              stroke_width=max(1, px // 10), stroke_fill=(0, 0, 0))
+    return img
+
+
+def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0, size=800,
+                    label=False, kind=None):
+    """Assemble frame GeoTIFFs into ``dst``: GIF, WebP or APNG (pillow), or MP4.
+
+    ``kind`` is one of ``gif``, ``webp``, ``apng``, ``mp4`` (default: from the
+    extension). MP4 needs the optional extra ``demshade[video]`` (imageio with
+    ffmpeg). Written to a temporary file and renamed.
+    """
+    kind = kind or os.path.splitext(dst)[1].lower().lstrip(".")
+    if kind == "png":
+        kind = "apng"
+    if kind not in (*ANIMATION_FORMATS, "mp4"):
+        raise OutputError(f"{dst}: unknown animation type {kind!r}; use .gif, .webp, .png "
+                          "(APNG) or .mp4")
+    if not (fps > 0):
+        raise InputError(f"fps must be positive, got {fps}")
+    if kind == "mp4":
+        try:
+            import imageio.v3 as iio  # noqa: F401
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise InputError("MP4 output needs the optional video extra: pip install "
+                             "'demshade[video]' (imageio with ffmpeg), or use --gif/--webp") \
+                from None
+    stretch = image_stretch(paths[0]) if paths else None
+    imgs = []
+    for path, frame in zip(paths, frames, strict=True):
+        img = frame_image(path, size, stretch)
+        if label:
+            img = _label(img, frame.label)
+        imgs.append(img)
+    parent = os.path.dirname(os.path.abspath(dst))
+    if not os.path.isdir(parent):
+        raise OutputError(f"{dst}: the directory {parent} does not exist; create it first")
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".",
+                               suffix=".part" + (".mp4" if kind == "mp4" else ""), dir=parent)
+    os.close(fd)
+    try:
+        if kind == "mp4":
+            import imageio.v3 as iio
+            arrs = [np.asarray(im.convert("RGB")) for im in imgs]
+            h, w = arrs[0].shape[:2]
+            # H.264 wants sizes in 16-pixel macro blocks: pad with the edge, do not rescale
+            arrs = [np.pad(a, ((0, -h % 16), (0, -w % 16), (0, 0)), mode="edge") for a in arrs]
+            iio.imwrite(tmp, np.stack(arrs), extension=".mp4", fps=fps, codec="libx264",
+                        macro_block_size=1)
+        else:
+            duration = int(round(1000.0 / fps))
+            first, rest = imgs[0], imgs[1:]
+            first.save(tmp, format=ANIMATION_FORMATS[kind], save_all=True, append_images=rest,
+                       duration=duration, loop=0)
+        rio_io.publish(tmp, dst)
+    except (OSError, ValueError) as e:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise OutputError(f"{dst}: cannot write the animation ({e})") from None

@@ -1,0 +1,159 @@
+"""``demshade animate``: frames of a moving sun, and GIF/WebP/APNG/MP4 from them."""
+
+import sys
+
+import click
+
+from .options import band_opt, composite_opts, creation_opt, quiet_opt, verbose_opt, workers_opt
+
+
+@click.command(short_help="Frames of a rotating sun or the sun's path; GIF/WebP/APNG/MP4.")
+@click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
+@click.option("-o", "--output", "frames_dir", required=True, type=click.Path(file_okay=False),
+              help="Folder for the frame GeoTIFFs (frame_0001.tif, ...); created if missing.")
+@click.option("--frames", default=None, type=click.IntRange(1),
+              help="Frames in a full rotation of the azimuth (default 144).")
+@click.option("-e", "--altitude", default=30.0, show_default=True,
+              type=click.FloatRange(-90, 90), help="Sun altitude for a rotation, degrees.")
+@click.option("--azimuths", default=None, metavar="START:STOP:STEP",
+              help="Azimuths instead of a full rotation, e.g. 270:360:5 (degrees).")
+@click.option("--altitudes", default=None, metavar="START:STOP:STEP",
+              help="Altitudes, with --azimuths (one azimuth and many altitudes share one "
+                   "pass over the data).")
+@click.option("--date", default=None, metavar="YYYY-MM-DD",
+              help="Follow the sun's path over the DEM's centre on this day.")
+@click.option("--from", "start", default="05:00", show_default=True, metavar="HH:MM",
+              help="With --date: first frame's time.")
+@click.option("--to", "stop", default="21:00", show_default=True, metavar="HH:MM",
+              help="With --date: last frame's time.")
+@click.option("--every", default="10min", show_default=True,
+              help="With --date: time between frames (30s, 10min, 1h).")
+@click.option("--tz", default=None, metavar="OFFSET|ZONE",
+              help="With --date: time zone of --from/--to, -05:00 or America/Denver "
+                   "(default UTC).")
+@click.option("--gif", type=click.Path(dir_okay=False), default=None,
+              help="Also assemble an animated GIF.")
+@click.option("--webp", type=click.Path(dir_okay=False), default=None,
+              help="Also assemble an animated WebP.")
+@click.option("--apng", type=click.Path(dir_okay=False), default=None,
+              help="Also assemble an animated PNG.")
+@click.option("--mp4", type=click.Path(dir_okay=False), default=None,
+              help="Also assemble an MP4 (needs the extra demshade[video]).")
+@click.option("--fps", default=12.0, show_default=True, type=click.FloatRange(min=0.1),
+              help="Frames per second of the animation.")
+@click.option("--size", default=800, show_default=True, type=click.IntRange(16),
+              help="Longest side of the animation, pixels.")
+@click.option("--label", is_flag=True, help="Write the azimuth or time on each frame.")
+@click.option("--over", "over", type=click.Path(dir_okay=False), default=None,
+              metavar="IMAGERY", help="Multiply each frame onto this imagery.")
+@composite_opts
+@click.option("--sun-diameter", default=0.533, show_default=True,
+              type=click.FloatRange(0, 20), help="Angular diameter of the sun, degrees.")
+@click.option("-r", "--rays", default=10, show_default=True, type=click.IntRange(1),
+              help="Shadow rays across the sun's disc.")
+@click.option("--analytic", is_flag=True, help="Analytic disc fraction instead of rays.")
+@click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
+              show_default=True, help="Speed/accuracy preset, as for shade.")
+@click.option("--method", type=click.Choice(["reference", "march", "exact", "sweep", "local"]),
+              default=None, help="Kernel, as for shade.")
+@click.option("--lambert", is_flag=True, help="Multiply by the cosine of the incidence angle.")
+@click.option("-z", "--zscale", default=None, type=click.FloatRange(min=0, min_open=True),
+              help="Metres per elevation unit (default: from the band's unit metadata).")
+@click.option("--curvature/--no-curvature", default=None,
+              help="Force Earth curvature and refraction on or off.")
+@band_opt
+@workers_opt
+@click.option("--dtype", type=click.Choice(["float32", "uint8"]), default="uint8",
+              show_default=True, help="Frame data type (uint8 0..254, 255 = nodata).")
+@creation_opt
+@click.option("--resume", is_flag=True, help="Keep frames already complete with these "
+              "parameters; make the rest.")
+@click.option("--overwrite", is_flag=True, help="Redo frames that exist.")
+@verbose_opt
+@quiet_opt
+@click.pass_context
+def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, start, stop, every,
+            tz, gif, webp, apng, mp4, fps, size, label, over, resampling, stretch, min_light,
+            gamma, sun_diameter, rays, analytic, quality, method, lambert, zscale, curvature,
+            band, workers, dtype, creation_options, resume, overwrite, verbose, quiet):
+    """Shade DEM under a moving sun: one georeferenced frame per position.
+
+    A full rotation of the azimuth at one altitude (the default: 144 frames
+    at 30 deg), an azimuth range, or the sun's real path over a day. Frames
+    with the same azimuth share one pass; frames run in parallel; each
+    frame is written atomically, so --resume after an interruption only
+    makes what is missing.
+
+    \b
+    Examples:
+      demshade animate dem.tif -o frames/ --frames 72 --altitude 15 --gif sun.gif
+      demshade animate dem.tif -o frames/ --azimuths 300:300:1 --altitudes 5:60:5 --gif rise.gif
+      demshade animate dem.tif -o frames/ --date 2026-06-21 --from 05:00 --to 21:00 \\
+          --every 10min --tz America/New_York --label --webp day.webp
+      demshade animate dem.tif -o frames/ --over imagery.tif --min-light 0.3 --mp4 sun.mp4
+    """
+    from .. import animate as anim
+    from ..errors import InputError
+    from ..io import parse_creation_options
+    from .main import setup_logging
+
+    setup_logging(ctx, verbose, quiet)
+    src = ctx.get_parameter_source
+    default = click.core.ParameterSource.DEFAULT
+    try:
+        modes = [n for n, on in (("--frames", frames is not None), ("--azimuths", azimuths),
+                                 ("--date", date)) if on]
+        if len(modes) > 1:
+            raise InputError(f"{' and '.join(modes)} each choose the frames; give one of them")
+        if altitudes and not azimuths:
+            raise InputError("--altitudes goes with --azimuths (e.g. --azimuths 300:300:1)")
+        if date is None:
+            for name in ("start", "stop", "every", "tz"):
+                if src(name) != default:
+                    raise InputError(f"--{'from' if name == 'start' else 'to' if name == 'stop' else name}"
+                                     " goes with --date")
+        if (azimuths or date) and src("altitude") != default:
+            raise InputError("--altitude is for a rotation; use --altitudes with --azimuths")
+        if analytic and method == "reference":
+            raise InputError("--analytic needs --method march, exact or sweep")
+        creation = parse_creation_options(creation_options)
+        if date:
+            spec = anim.sun_path(dem, date, start, stop, every, tz, band=band,
+                                 sun_diameter=sun_diameter)
+        elif azimuths:
+            spec = anim.azimuth_range(azimuths, altitudes if altitudes else altitude)
+        else:
+            spec = anim.rotation(frames or 144, altitude)
+    except InputError as e:
+        raise click.UsageError(str(e), ctx) from None
+
+    bar = None
+    if not quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+        bar = tqdm(total=len(spec), unit="frame", file=sys.stderr, leave=False)
+
+    def progress(done, total):
+        if bar is not None:
+            bar.update(done - bar.n)
+
+    try:
+        result = anim.animate(
+            dem, frames_dir, spec, over=over, resume=resume, overwrite=overwrite,
+            workers=workers, band=band, dtype=dtype, creation_options=creation,
+            progress=progress,
+            composite_kwargs=dict(resampling=resampling, stretch=stretch, min_light=min_light,
+                                  gamma=gamma),
+            sun_diameter=sun_diameter, rays=None if analytic else rays, quality=quality,
+            method=method, lambert=lambert, zscale=zscale, curvature=curvature)
+    finally:
+        if bar is not None:
+            bar.close()
+    if verbose:
+        click.echo(f"demshade: {len(spec)} frames in {frames_dir} ({result['skipped']} kept, "
+                   f"{result['passes']} passes over the data)", err=True)
+    for path, kind in ((gif, "gif"), (webp, "webp"), (apng, "apng"), (mp4, "mp4")):
+        if path:
+            anim.write_animation(path, result["frames"], spec, fps=fps, size=size, label=label,
+                                 kind=kind)
+            if verbose:
+                click.echo(f"demshade: wrote {path}", err=True)
