@@ -306,15 +306,16 @@ def image_stretch(path: str):
 def _label(img, text):
     from PIL import ImageDraw, ImageFont
 
-    img = img.convert("RGB")
+    grey = img.mode == "L"
+    img = img.convert("L" if grey else "RGB")
     draw = ImageDraw.Draw(img)
     px = max(10, img.size[1] // 22)
     try:
         font = ImageFont.load_default(size=px)
     except TypeError:  # pillow < 10.1: fixed bitmap font
         font = ImageFont.load_default()
-    draw.text((px // 2, px // 2), text, fill=(255, 255, 255), font=font,
-              stroke_width=max(1, px // 10), stroke_fill=(0, 0, 0))
+    draw.text((px // 2, px // 2), text, fill=255 if grey else (255, 255, 255), font=font,
+              stroke_width=max(1, px // 10), stroke_fill=0 if grey else (0, 0, 0))
     return img
 
 
