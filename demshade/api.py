@@ -379,13 +379,16 @@ def _nanmin(a):
 
 def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "float32",
                creation_options: dict | None = None, overwrite: bool = False, progress=None,
-               on_plan=None, when=None, tile_fn=None, tags=None, **kwargs) -> RunReport:
+               on_plan=None, when=None, tile_fn=None, tags=None, cog=False,
+               **kwargs) -> RunReport:
     """Shade the DEM ``src`` into a georeferenced GeoTIFF ``dst``.
 
     ``dst`` may also be a list with one path per light of ``lights``: each
     light is then written to its own file (not blended), with the horizons
     of lights that share an azimuth computed once for all of them.
-    ``tags`` maps output paths to GeoTIFF metadata dicts.
+    ``tags`` maps output paths to GeoTIFF metadata dicts. ``cog=True`` writes
+    a Cloud Optimized GeoTIFF with overviews (``creation_options`` then go
+    to GDAL's COG driver).
 
     ``band=None`` shades a single-band DEM and refuses a multi-band one.
     ``kwargs`` are the shading parameters of :func:`shade` (``azimuth``,
@@ -464,13 +467,14 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
                 return [compute(z, t)]
         tiles_to_files(dem, dsts, tiles, compute_each, dtype=dtype, nodata=nodata,
                        creation_options=creation_options, zscale=opts.zscale,
-                       workers=opts.workers, progress=progress, encode=encode, tags=tags)
+                       workers=opts.workers, progress=progress, encode=encode, tags=tags,
+                       cog=cog)
     report.seconds = time.perf_counter() - t0
     return report
 
 
 def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, zscale, workers,
-                  progress=None, encode=None):
+                  progress=None, encode=None, cog=False):
     """Run ``compute(z, tile)`` over ``tiles`` of ``dem`` into a new GeoTIFF ``dst``.
 
     The output has ``dem``'s grid; ``compute`` returns float32 with NaN for
@@ -479,19 +483,22 @@ def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, 
     """
     tiles_to_files(dem, [dst], tiles, lambda z, t: [compute(z, t)], dtype=dtype, nodata=nodata,
                    creation_options=creation_options, zscale=zscale, workers=workers,
-                   progress=progress, encode=encode)
+                   progress=progress, encode=encode, cog=cog)
 
 
 def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_options, zscale,
-                   workers, progress=None, encode=None, tags=None):
+                   workers, progress=None, encode=None, tags=None, cog=False):
     """:func:`tiles_to_file` for several outputs: ``compute_each`` returns one array per
     output. All are written atomically and published only when every one is complete;
-    ``tags`` (one dict per output, or None) are written as GeoTIFF metadata."""
-    profile = rio_io.output_profile(dem.grid, dtype, nodata, creation_options)
+    ``tags`` (one dict per output, or None) are written as GeoTIFF metadata.
+    ``cog``: write Cloud Optimized GeoTIFFs (``creation_options`` then go to
+    GDAL's COG driver)."""
+    profile = rio_io.output_profile(dem.grid, dtype, nodata, None if cog else creation_options)
+    cog_opts = dict(creation_options or {}) if cog else None
     with contextlib.ExitStack() as stack:
-        sinks = [stack.enter_context(rio_io.AtomicRaster(d, profile, tags=(tags or {})
-                                                         .get(d) if isinstance(tags, dict)
-                                                         else None)) for d in dsts]
+        sinks = [stack.enter_context(rio_io.AtomicRaster(
+            d, profile, tags=tags.get(d) if isinstance(tags, dict) else None, cog=cog_opts))
+            for d in dsts]
 
         def write(tile, datas):
             for sink, data in zip(sinks, datas, strict=True):

@@ -92,7 +92,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
     if os.path.exists(shadow) and os.path.exists(dst) and os.path.samefile(shadow, dst):
         raise OutputError(f"{dst}: the output is the shadow input; choose another output path")
     ext = os.path.splitext(dst)[1].lower()
-    if ext not in IMAGE_EXTS and ext not in (".tif", ".tiff"):
+    if dst != "-" and ext not in IMAGE_EXTS and ext not in (".tif", ".tiff"):
         raise OutputError(f"{dst}: unknown output type {ext or '(no extension)'}; use .tif for "
                           "a GeoTIFF or .png, .jpg, .webp for an image")
     with rio_io.bounded_cache(), rio_io.open_raster(shadow, "shadow") as sds, \

@@ -11,7 +11,10 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import shutil
+import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +59,26 @@ class Dem:
         return a
 
 
+_STDIN = {}
+_STDIN_LOCK = threading.Lock()
+
+
+def input_path(path: str) -> str:
+    """The path to open for ``path``; ``-`` reads a raster from stdin (once per process)
+    into GDAL's in-memory file system and returns its ``/vsimem/`` name."""
+    if path != "-":
+        return path
+    with _STDIN_LOCK:
+        if "mem" not in _STDIN:
+            data = sys.stdin.buffer.read()
+            if not data:
+                raise InputError("-: nothing on stdin; pipe a raster in, e.g. "
+                                 "gdal_translate -of GTiff in.vrt /vsistdout/ | demshade shade - -o out.tif")
+            from rasterio.io import MemoryFile
+            _STDIN["mem"] = MemoryFile(data, ext=".tif")
+        return _STDIN["mem"].name
+
+
 #: GDAL block cache for a run, MB, unless GDAL_CACHEMAX is set: every window is
 #: read or written once, so a large cache only adds to peak memory.
 CACHE_MB = 64
@@ -73,17 +96,19 @@ def open_dem(path: str, band: int | None = 1):
     """Open ``path`` and check ``band``; raises :class:`InputError` on bad input.
 
     ``band=None`` takes band 1 of a single-band raster and refuses to guess
-    on a multi-band one.
+    on a multi-band one. ``-`` reads the raster from stdin.
     """
-    if path != "-" and not path.startswith("/vsi") and not os.path.exists(path):
+    label, path = path, input_path(path)
+    if not path.startswith("/vsi") and not os.path.exists(path):
         raise InputError(f"{path}: no such file; check the path")
     if os.path.isdir(path):
         raise InputError(f"{path}: is a directory, not a raster; give a DEM file")
     try:
         ds = rasterio.open(path)
     except RasterioError as e:
-        raise InputError(f"{path}: not a readable raster ({_first_line(e)}); "
+        raise InputError(f"{label}: not a readable raster ({_first_line(e)}); "
                          "give a GeoTIFF or another GDAL-readable DEM") from None
+    path = label
     try:
         if band is None:
             if ds.count > 1:
@@ -104,14 +129,15 @@ def open_dem(path: str, band: int | None = 1):
 @contextlib.contextmanager
 def open_raster(path: str, what: str = "raster"):
     """Open any GDAL-readable raster for reading; :class:`InputError` if it is not one."""
-    if path != "-" and not path.startswith("/vsi") and not os.path.exists(path):
+    label, path = path, input_path(path)
+    if not path.startswith("/vsi") and not os.path.exists(path):
         raise InputError(f"{path}: no such file; check the {what} path")
     if os.path.isdir(path):
         raise InputError(f"{path}: is a directory, not a {what} raster")
     try:
         ds = rasterio.open(path)
     except RasterioError as e:
-        raise InputError(f"{path}: not a readable {what} raster ({_first_line(e)})") from None
+        raise InputError(f"{label}: not a readable {what} raster ({_first_line(e)})") from None
     try:
         yield ds
     finally:
@@ -129,6 +155,41 @@ def output_profile_like(ds, creation: dict | None = None) -> dict:
         prof["predictor"] = "2"
     prof.update(creation or {})
     return prof
+
+
+#: COG defaults: 512 blocks, DEFLATE, overviews by averaging (intensities average well).
+COG_DEFAULTS = {"compress": "DEFLATE", "blocksize": "512", "overview_resampling": "AVERAGE",
+                "bigtiff": "IF_SAFER"}
+
+
+def to_cog(tmp: str, options: dict, dtype: str) -> str:
+    """Copy the finished GeoTIFF ``tmp`` to a Cloud Optimized GeoTIFF (GDAL's COG driver,
+    with overviews); remove ``tmp`` and return the new temporary path."""
+    from rasterio.shutil import copy as rio_copy
+
+    opts = dict(COG_DEFAULTS)
+    opts["predictor"] = "FLOATING_POINT" if dtype.startswith("float") else "YES"
+    opts.update({k.lower(): v for k, v in options.items()})
+    out = tmp[:-5] + ".cog.part" if tmp.endswith(".part") else tmp + ".cog"
+    try:
+        rio_copy(tmp, out, driver="COG", **opts)
+    except (RasterioError, ValueError) as e:
+        if os.path.exists(out):
+            os.unlink(out)
+        raise OutputError(f"cannot write the COG ({_first_line(e)}); check --co options") from None
+    finally:
+        os.unlink(tmp)
+    return out
+
+
+def to_stdout(tmp: str):
+    """Copy a finished file to stdout (the whole file or nothing reaches the pipe) and remove it."""
+    try:
+        with open(tmp, "rb") as fh:
+            shutil.copyfileobj(fh, sys.stdout.buffer, 1 << 20)
+        sys.stdout.buffer.flush()
+    finally:
+        os.unlink(tmp)
 
 
 def publish(tmp: str, dst: str):
@@ -221,8 +282,10 @@ class AtomicRaster:
     left as it was.
     """
 
-    def __init__(self, dst: str, profile: dict, count: int = 1, colorinterp=None, tags=None):
+    def __init__(self, dst: str, profile: dict, count: int = 1, colorinterp=None, tags=None,
+                 cog: dict | None = None):
         self.dst = dst
+        self.cog = cog  # None, or COG creation options: copied to a COG when complete
         self.profile = dict(profile, count=count)
         self.colorinterp = colorinterp
         self.tags = tags
@@ -230,9 +293,11 @@ class AtomicRaster:
         self.ds = None
 
     def __enter__(self):
-        parent = os.path.dirname(os.path.abspath(self.dst))
+        parent = (tempfile.gettempdir() if self.dst == "-"
+                  else os.path.dirname(os.path.abspath(self.dst)))
         try:
-            fd, self.tmp = tempfile.mkstemp(prefix="." + os.path.basename(self.dst) + ".",
+            fd, self.tmp = tempfile.mkstemp(prefix="." + (os.path.basename(self.dst)
+                                                          if self.dst != "-" else "stdout") + ".",
                                             suffix=".part", dir=parent)
         except OSError as e:
             raise OutputError(f"{self.dst}: cannot write in {parent} ({e.strerror}); choose a "
@@ -274,6 +339,8 @@ class AtomicRaster:
             self.ds = None
         if self.tmp and os.path.exists(self.tmp):
             os.unlink(self.tmp)
+        if self.tmp and os.path.exists(self.tmp[:-5] + ".cog.part"):
+            os.unlink(self.tmp[:-5] + ".cog.part")
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
@@ -282,7 +349,12 @@ class AtomicRaster:
         try:
             self.ds.close()
             self.ds = None
-            _publish(self.tmp, self.dst)
+            if self.cog is not None:
+                self.tmp = to_cog(self.tmp, self.cog, self.profile["dtype"])
+            if self.dst == "-":
+                to_stdout(self.tmp)
+            else:
+                _publish(self.tmp, self.dst)
         except (OSError, RasterioError) as e:
             self._discard()
             raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); "

@@ -4,10 +4,18 @@ import sys
 
 import click
 
-from .options import band_opt, composite_opts, creation_opt, quiet_opt, verbose_opt, workers_opt
+from .base import Command
+from .options import (
+    band_opt,
+    composite_opts,
+    creation_opt,
+    quiet_opt,
+    verbose_opt,
+    workers_opt,
+)
 
 
-@click.command(short_help="Frames of a rotating sun or the sun's path; GIF/WebP/APNG/MP4.")
+@click.command(cls=Command, short_help="Frames of a rotating sun or the sun's path; GIF/WebP/APNG/MP4.")
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
 @click.option("-o", "--output", "frames_dir", required=True, type=click.Path(file_okay=False),
               help="Folder for the frame GeoTIFFs (frame_0001.tif, ...); created if missing.")
@@ -95,7 +103,7 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
     from .. import animate as anim
     from ..errors import InputError
     from ..io import parse_creation_options
-    from .main import setup_logging
+    from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
     src = ctx.get_parameter_source

@@ -2,10 +2,11 @@
 
 import click
 
+from .base import Command
 from .options import composite_opts, creation_opt, overwrite_opt, quiet_opt, verbose_opt
 
 
-@click.command(short_help="Multiply a shadow map onto imagery.")
+@click.command(cls=Command, short_help="Multiply a shadow map onto imagery.")
 @click.argument("shadow", type=click.Path(dir_okay=True, allow_dash=True))
 @click.argument("imagery", type=click.Path(dir_okay=True, allow_dash=True))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
@@ -32,7 +33,7 @@ def composite(ctx, shadow, imagery, output, resampling, stretch, min_light, gamm
     """
     from ..composite import composite_file
     from ..io import parse_creation_options
-    from .main import setup_logging
+    from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
     try:

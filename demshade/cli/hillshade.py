@@ -2,11 +2,12 @@
 
 import click
 
-from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_opt,
-                      verbose_opt, workers_opt)
+from .base import Command
+from .options import (band_opt, check_stdout, creation_opt, emit_json, json_opt, output_opt,
+                      overwrite_opt, quiet_opt, verbose_opt, workers_opt)
 
 
-@click.command(short_help="Local hillshade, as gdaldem computes it.")
+@click.command(cls=Command, short_help="Local hillshade, as gdaldem computes it.")
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
 @output_opt
 @click.option("-a", "--azimuth", "-az", default=315.0, show_default=True, type=float,
@@ -37,11 +38,12 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
 @workers_opt
 @creation_opt
 @overwrite_opt
+@json_opt
 @verbose_opt
 @quiet_opt
 @click.pass_context
 def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scale, edges, dtype,
-              band, workers, creation_options, overwrite, verbose, quiet):
+              band, workers, creation_options, overwrite, as_json, verbose, quiet):
     """Shade each cell of DEM from its own slope (a local model) into OUTPUT.
 
     The formulas are gdaldem hillshade's, so the byte output equals
@@ -55,14 +57,16 @@ def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scal
       demshade hillshade dem.tif -o hs.tif --dtype float32 -a 135 -e 30
       demshade hillshade dem_4326.tif -o hs.tif -s 111120   # exactly gdaldem's arithmetic
     """
+    from ..errors import InputError
     from ..hillshade import hillshade_file
     from ..io import parse_creation_options
-    from .main import setup_logging
+    from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
     try:
+        check_stdout(output, as_json)
         creation = parse_creation_options(creation_options)
-    except Exception as e:
+    except InputError as e:
         raise click.UsageError(str(e), ctx) from None
     report = hillshade_file(dem, output, band=band, azimuth=azimuth, altitude=altitude,
                             mode=mode or "standard", gradient=gradient, edges=edges,
@@ -71,3 +75,5 @@ def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scal
     if verbose:
         click.echo(f"demshade: {report.cells}; {'; '.join(report.notes)}", err=True)
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)
+    if as_json:
+        emit_json(report, {"dem": dem})

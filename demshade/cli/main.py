@@ -1,59 +1,9 @@
 """The ``demshade`` command group, error translation and logging to stderr."""
 
-import sys
-import traceback
-import warnings
-
 import click
 
 from .. import __version__
-from ..errors import DemshadeError, DemshadeWarning, InputError
-
-
-class Group(click.Group):
-    """Translates errors at the edge: one line on stderr and an exit code.
-
-    Usage errors (bad options) exit 2, runtime errors 1, Ctrl-C 130. An
-    unexpected exception is reported in one line too; ``-vv`` shows its
-    traceback.
-    """
-
-    def invoke(self, ctx):
-        try:
-            return super().invoke(ctx)
-        except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
-            raise
-        except InputError as e:
-            raise click.ClickException(str(e)) from None
-        except DemshadeError as e:
-            raise click.ClickException(str(e)) from None
-        except KeyboardInterrupt:
-            click.echo("demshade: interrupted; no output was written", err=True)
-            sys.exit(130)
-        except MemoryError:
-            raise click.ClickException("out of memory; use a smaller --tile-size or fewer "
-                                       "--workers") from None
-        except Exception as e:  # last resort at the CLI edge only
-            if (ctx.obj or {}).get("verbose", 0) >= 2:
-                traceback.print_exc()
-            raise click.ClickException(f"unexpected error: {type(e).__name__}: {e} "
-                                       "(rerun with -vv for a traceback)") from None
-
-
-def setup_logging(ctx, verbose: int, quiet: bool):
-    """Route demshade warnings to stderr as one line each (none with ``-q``)."""
-    ctx.ensure_object(dict)
-    ctx.obj["verbose"] = verbose
-    ctx.obj["quiet"] = quiet
-
-    def show(message, category, filename, lineno, file=None, line=None):
-        if quiet:
-            return
-        kind = "warning" if issubclass(category, DemshadeWarning) else category.__name__
-        click.echo(f"demshade: {kind}: {message}", err=True)
-
-    warnings.showwarning = show
-    warnings.simplefilter("always", DemshadeWarning)
+from .base import Command, Group, setup_logging, translate_errors  # noqa: F401
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -65,6 +15,15 @@ def cli(ctx):
     \b
     demshade shade dem.tif -o shadow.tif
     demshade shade dem.tif -o shadow.tif --azimuth 135 --altitude 20 --dtype uint8
+    demshade hillshade dem.tif -o hs.tif
+    demshade sky dem.tif -o svf.tif
+    demshade composite shadow.tif imagery.tif -o shaded.tif
+    demshade animate dem.tif -o frames/ --frames 72 --gif sun.gif
+    gdal_translate -of GTiff in.vrt /vsistdout/ | demshade shade - -o - > shadow.tif
+
+    \b
+    Exit codes: 0 success, 1 runtime error (bad input file, unwritable output),
+    2 usage error (bad option), 130 interrupted.
     """
     ctx.ensure_object(dict)
 

@@ -39,3 +39,42 @@ def composite_opts(f):
     ]):
         f = opt(f)
     return f
+
+json_opt = click.option("--json", "as_json", is_flag=True,
+                        help="Print a one-line JSON summary of the run on stdout.")
+
+
+def check_stdout(output, as_json, quicklook=None):
+    """``-o -`` owns stdout: refuse what would also write there or read the output back."""
+    from ..errors import InputError
+
+    if output == "-" and as_json:
+        raise InputError("--json and -o - both write to stdout; write the raster to a file")
+    if output == "-" and quicklook:
+        raise InputError("--quicklook reads the output back; write the raster to a file")
+
+
+def emit_json(report, inputs: dict):
+    """The run summary as one JSON line on stdout."""
+    import json
+    import math
+
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None if math.isnan(v) else "inf"
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    doc = {"inputs": inputs, "options": report.options, "shape": list(report.shape),
+           "cells": report.cells, "tiles": report.tiles,
+           "halo": dict(zip(("top", "bottom", "left", "right"), report.halo_max, strict=True)),
+           "reach_m": report.reach_m, "sun": report.sun, "notes": report.notes,
+           "seconds": round(report.seconds, 4), "output": report.output}
+    click.echo(json.dumps(clean(doc), default=str))
+
+cog_opt = click.option("--cog", is_flag=True,
+                       help="Write a Cloud Optimized GeoTIFF with overviews (GDAL's COG driver; "
+                            "--co then takes COG options such as BLOCKSIZE, COMPRESS).")

@@ -5,11 +5,12 @@ import sys
 
 import click
 
-from .options import (band_opt, composite_opts, creation_opt, output_opt, overwrite_opt,
-                      quiet_opt, verbose_opt)
+from .base import Command
+from .options import (band_opt, check_stdout, composite_opts, creation_opt, emit_json,
+                      cog_opt, json_opt, output_opt, overwrite_opt, quiet_opt, verbose_opt)
 
 
-@click.command(short_help="Cast soft shadows over a DEM.")
+@click.command(cls=Command, short_help="Cast soft shadows over a DEM.")
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
 @output_opt
 @click.option("-a", "--azimuth", default=315.0, show_default=True, type=float,
@@ -68,14 +69,16 @@ from .options import (band_opt, composite_opts, creation_opt, output_opt, overwr
               "the composite on the imagery's grid (see demshade composite).")
 @composite_opts
 @creation_opt
+@cog_opt
 @overwrite_opt
+@json_opt
 @verbose_opt
 @quiet_opt
 @click.pass_context
 def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diameter, rays,
           analytic, quality, method, maxsearch, step, zscale, curvature, band, workers, tile_size,
           dtype, quicklook, over, resampling, stretch, min_light, gamma, creation_options,
-          overwrite, verbose, quiet):
+          cog, overwrite, as_json, verbose, quiet):
     """Cast soft shadows from the sun over DEM and write their intensity to OUTPUT.
 
     Each cell gets the fraction of the sun's disc it sees (1 = full sun, 0 =
@@ -93,11 +96,12 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
       demshade shade dem.tif -o s.tif --rays 32 --quality exact --overwrite
       demshade shade dem_ft.tif -o s.tif --zscale 0.3048 --dtype uint8 --co COMPRESS=LZW
       demshade shade dem.tif --over imagery.tif -o shaded.tif --min-light 0.3
+      gdal_translate -of GTiff in.vrt /vsistdout/ | demshade shade - -o - | gdalinfo /vsistdin/
     """
     from .. import api
     from ..errors import InputError
     from ..io import parse_creation_options
-    from .main import setup_logging
+    from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
     try:
@@ -115,6 +119,10 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
                       workers=workers, curvature=curvature, lights=parsed, lambert=lambert)
         if analytic and method == "reference":
             raise InputError("--analytic needs --method march, exact or sweep")
+        check_stdout(output, as_json, quicklook)
+        if cog and over:
+            raise InputError("--cog writes the shadow map; with --over, make a COG of the "
+                             "composite with gdal_translate -of COG")
         if when is not None:
             from ..solar import parse_time
             when = parse_time(when)
@@ -164,7 +172,8 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         else:
             report = api.shade_file(dem, output, band=band, dtype=dtype,
                                     creation_options=creation, overwrite=overwrite,
-                                    progress=progress, on_plan=on_plan, when=when, **kwargs)
+                                    progress=progress, on_plan=on_plan, when=when, cog=cog,
+                                    **kwargs)
     finally:
         if bar is not None:
             bar.close()
@@ -173,6 +182,8 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         write_quicklook(quicklook, read_intensity(output))
     if verbose:
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)
+    if as_json:
+        emit_json(report, {"dem": dem, "over": over})
 
 
 def parse_light(text: str):

@@ -2,11 +2,12 @@
 
 import click
 
-from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_opt,
-                      verbose_opt, workers_opt)
+from .base import Command
+from .options import (band_opt, check_stdout, creation_opt, emit_json, json_opt, output_opt,
+                      overwrite_opt, quiet_opt, verbose_opt, workers_opt)
 
 
-@click.command(short_help="Sky-view factor (sky light) of a DEM.")
+@click.command(cls=Command, short_help="Sky-view factor (sky light) of a DEM.")
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
 @output_opt
 @click.option("-n", "--directions", default=16, show_default=True, type=click.IntRange(4, 360),
@@ -34,11 +35,12 @@ from .options import (band_opt, creation_opt, output_opt, overwrite_opt, quiet_o
               help="Also write a grey preview image (.png, .jpg, .webp).")
 @creation_opt
 @overwrite_opt
+@json_opt
 @verbose_opt
 @quiet_opt
 @click.pass_context
 def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zscale, curvature,
-        band, workers, tile_size, dtype, quicklook, creation_options, overwrite, verbose, quiet):
+        band, workers, tile_size, dtype, quicklook, creation_options, overwrite, as_json, verbose, quiet):
     """Sky-view factor of DEM into OUTPUT: 1 on an open plain, less in valleys.
 
     Horizons come from the same kernels as cast shadows, in N azimuths, with
@@ -53,10 +55,11 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
     from ..errors import InputError
     from ..io import parse_creation_options, read_intensity, write_quicklook
     from ..sky import sky_file
-    from .main import setup_logging
+    from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
     try:
+        check_stdout(output, as_json, quicklook)
         creation = parse_creation_options(creation_options)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
@@ -71,3 +74,5 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
             click.echo(f"demshade: {note}", err=True)
         click.echo(f"demshade: {report.tiles} tiles; wrote {output} in {report.seconds:.2f} s",
                    err=True)
+    if as_json:
+        emit_json(report, {"dem": dem})
