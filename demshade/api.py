@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -55,6 +56,7 @@ class Options:
     curvature: bool | None = None
     lambert: bool = False
     horizon_floor: float | None = None
+    memory_mb: float = 1200.0
 
     @property
     def sun(self) -> Sun:
@@ -70,7 +72,8 @@ class Options:
                 "rays": self.rays if self.rays is not None else "analytic",
                 "step": self.step, "near": self.near, "passes": self.passes,
                 "maxsearch": None if math.isinf(self.maxsearch) else self.maxsearch,
-                "zscale": self.zscale, "curvature": self.curvature}
+                "zscale": self.zscale, "curvature": self.curvature,
+                "memory_limit_mb": self.memory_mb}
 
 
 @dataclass
@@ -87,12 +90,16 @@ class RunReport:
     output: str | None = None
     notes: list = field(default_factory=list)
     sun: str | None = None
+    tile_size: int | None = None
+    workers: int | None = None
+    memory_mb: float | None = None  # estimated peak resident memory
+    estimated_seconds: float | None = None
 
 
 def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10,
                     maxsearch=None, step=None, method=None, quality="default", zscale=None,
                     tile_size=None, workers=None, curvature=None, lights=None,
-                    lambert=False, horizon_floor=None) -> Options:
+                    lambert=False, horizon_floor=None, memory_limit=None) -> Options:
     """Validate user-facing parameters and fill in preset defaults.
 
     ``lights``, a list of ``(azimuth, altitude)`` or ``(azimuth, altitude,
@@ -141,9 +148,15 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
         raise InputError(f"curvature must be None (auto), True or False, got {curvature!r}")
     if lambert not in (True, False):
         raise InputError(f"lambert must be True or False, got {lambert!r}")
+    memory_mb = DEFAULT_MEMORY_MB if memory_limit is None else memory_limit
+    if not (isinstance(memory_mb, (int, float)) and math.isfinite(memory_mb)
+            and memory_mb >= BASE_MB + 16):
+        raise InputError(f"memory limit must be at least {BASE_MB + 16:.0f} MB (demshade itself "
+                         f"takes about {BASE_MB:.0f} MB), got {memory_limit!r}")
     return Options(lights, method, None if rays is None else int(rays), float(step), ms,
                    None if zscale is None else float(zscale), int(tile_size), int(workers), int(preset["near"]),
-                   int(preset["passes"]), curvature, bool(lambert), horizon_floor)
+                   int(preset["passes"]), curvature, bool(lambert), horizon_floor,
+                   float(memory_mb))
 
 
 def _lights(lights, azimuth, altitude, sun_diameter) -> list:
@@ -241,21 +254,105 @@ def sweep_tile_size(tile_size: int, tiles, shape) -> int:
 
 
 def _plan_sized(shape, cells, opts, stats):
-    """Plan, and for the sweep re-plan with tiles sized to the halo.
+    """Plan, and for the sweep re-plan with tiles sized to the halo, within the memory limit.
 
     ``stats(tile_size)`` returns the highest elevation and the lowest of each
-    core window (metres).
+    core window (metres). The sweep's tiles grow to twice the halo when that
+    fits in ``opts.memory_mb``; any plan whose estimated peak exceeds it is
+    re-planned with smaller tiles, then fewer workers (see :func:`estimate`).
     """
-    zmax, minima = stats(opts.tile_size)
-    model, tiles, reach, note = _plan(shape, cells, opts, zmax, minima)
-    if opts.method == "sweep":
-        size = sweep_tile_size(opts.tile_size, tiles, shape)
-        if size != opts.tile_size:
+    asked = opts.tile_size
+    cache = {}
+
+    def plan(size):
+        if size not in cache:
             opts.tile_size = size
             zmax, minima = stats(size)
-            model, tiles, reach, note = _plan(shape, cells, opts, zmax, minima)
+            cache[size] = _plan(shape, cells, opts, zmax, minima)
+        return cache[size]
+
+    model, tiles, reach, note = plan(asked)
+    size = asked
+    if opts.method == "sweep":
+        grown = sweep_tile_size(asked, tiles, shape)
+        if grown != asked and estimate(plan(grown)[0], plan(grown)[1], opts)[0] <= opts.memory_mb:
+            size = grown
+            model, tiles, reach, note = plan(size)
             note += f"; sweep tiles enlarged to {size} cells (twice the halo)"
+    while estimate(model, tiles, opts)[0] > opts.memory_mb and size > MIN_TILE:
+        size = max(MIN_TILE, size // 2)
+        model, tiles, reach, note = plan(size)
+        note += f"; tiles of {size} cells to stay within --memory-limit {opts.memory_mb:g} MB"
+    while estimate(model, tiles, opts)[0] > opts.memory_mb and opts.workers > 1:
+        opts.workers -= 1
+        model.inner = max(1, opts.workers // len(tiles)) if len(tiles) < opts.workers else 1
+        note += f"; {opts.workers} workers to stay within --memory-limit {opts.memory_mb:g} MB"
+    peak = estimate(model, tiles, opts)[0]
+    if peak > opts.memory_mb:
+        raise InputError(f"this scene needs about {peak:,.0f} MB even with {size}-cell tiles and "
+                         f"one worker (its halo is {max(max(t.halo) for t in tiles):,} cells); "
+                         "raise --memory-limit, or bound the reach with --maxsearch and "
+                         "--method exact")
+    opts.tile_size = size
     return model, tiles, reach, note
+
+
+#: Resident memory of a run before any tile (Python, numpy, Numba's kernels, rasterio and
+#: GDAL's 64 MB block cache), MB: measured by bench/memory.py.
+BASE_MB = 220.0
+#: Default budget for a run's peak resident memory, MB (``--memory-limit``).
+DEFAULT_MEMORY_MB = 1200.0
+MIN_TILE = 64
+
+
+def tile_bytes(model, tile) -> float:
+    """Estimated peak bytes while one tile is shaded (its arrays, not the base).
+
+    Read window ``R`` cells, core ``C`` cells, ``A`` distinct azimuths. Every
+    method holds the float64 window and, per azimuth, a float64 horizon of
+    the core, plus the float64 sum and float32 result. The sweep adds its
+    oriented copy of the window, the running maximum, the re-oriented result
+    and one buffer per thread of the tile: ``8 R (4 + inner)`` in all.
+    """
+    r0, r1, c0, c1 = tile.read
+    read = (r1 - r0) * (c1 - c0)
+    k0, k1, j0, j1 = tile.core
+    core = (k1 - k0) * (j1 - j0)
+    naz = max(1, len(model.azimuths))
+    b = 8.0 * read + core * (8.0 * naz + 12.0)
+    if model.method == "sweep":
+        b += 8.0 * read * (3 + model.inner)
+    return b
+
+
+def estimate(model, tiles, opts) -> tuple[float, float]:
+    """``(peak MB, seconds)`` expected for a plan on a machine like the bench's.
+
+    Peak = :data:`BASE_MB` + the largest tiles that can be in flight at once.
+    Time per cell (2 cores, bench/speed.py): sweep ``40 + 75 * passes`` ns per
+    read cell and azimuth; exact 6 ns per cell of mean reach; march 5.4 ns per
+    step (and per ray for the reference); local 20 ns. An estimate: terrain
+    and hardware change it by a factor of two either way.
+    """
+    conc = max(1, min(opts.workers, len(tiles)))
+    sizes = sorted((tile_bytes(model, t) for t in tiles), reverse=True)
+    peak = BASE_MB + sum(sizes[:conc]) / 2 ** 20
+    naz = max(1, len(model.azimuths))
+    read = sum((t.read[1] - t.read[0]) * (t.read[3] - t.read[2]) for t in tiles)
+    core = sum((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in tiles)
+    halo = max((max(t.halo) for t in tiles), default=0)
+    mean_reach = max(1.0, 0.5 * min(halo, opts.maxsearch))
+    if model.method == "sweep":
+        ns = read * (40.0 + 75.0 * model.passes) * naz
+    elif model.method == "exact":
+        ns = core * 6.0 * mean_reach * naz
+    elif model.method == "local":
+        ns = core * 20.0 * len(model.lights)
+    else:
+        ns = core * 5.4 * mean_reach / model.step * naz
+        if model.method == "reference":
+            ns *= model.rays or 1
+    return peak, ns * 1e-9 * 2.0 / max(1, min(opts.workers, 2 * len(tiles)))
 
 
 def _reach(zmax, minima, tan_low):
@@ -379,8 +476,8 @@ def _nanmin(a):
 
 def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "float32",
                creation_options: dict | None = None, overwrite: bool = False, progress=None,
-               on_plan=None, when=None, tile_fn=None, tags=None, cog=False,
-               **kwargs) -> RunReport:
+               on_plan=None, when=None, tile_fn=None, tags=None, cog=False, dry_run=False,
+               scheduler=None, **kwargs) -> RunReport:
     """Shade the DEM ``src`` into a georeferenced GeoTIFF ``dst``.
 
     ``dst`` may also be a list with one path per light of ``lights``: each
@@ -388,7 +485,12 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     of lights that share an azimuth computed once for all of them.
     ``tags`` maps output paths to GeoTIFF metadata dicts. ``cog=True`` writes
     a Cloud Optimized GeoTIFF with overviews (``creation_options`` then go
-    to GDAL's COG driver).
+    to GDAL's COG driver). ``dry_run=True`` plans (tiles, halos, estimated
+    memory and time) and returns the report without writing anything;
+    ``dst`` may then be None. ``scheduler`` runs the tiles on a Dask cluster
+    (the optional extra ``demshade[dask]``): a ``distributed.Client``, a
+    scheduler address (``tcp://host:8786``) or ``"local"`` for a
+    ``LocalCluster`` of ``workers`` processes; results equal the local pool's.
 
     ``band=None`` shades a single-band DEM and refuses a multi-band one.
     ``kwargs`` are the shading parameters of :func:`shade` (``azimuth``,
@@ -413,7 +515,8 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     if isinstance(dst, (list, tuple)) and len(dsts) != len(opts.lights):
         raise InputError(f"{len(dsts)} outputs for {len(opts.lights)} lights; give one per light")
     for d in dsts:
-        rio_io.check_output_path(d, src, overwrite)
+        if d is not None or not dry_run:
+            rio_io.check_output_path(d, src, overwrite)
     t0 = time.perf_counter()
     sun_note = None
     with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
@@ -455,8 +558,13 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         if sun_note:
             report.notes.insert(0, sun_note)
             report.sun = sun_note
+        report.memory_mb, report.estimated_seconds = estimate(model, tiles, opts)
+        report.tile_size, report.workers = opts.tile_size, opts.workers
         if on_plan:
             on_plan(report)
+        if dry_run:
+            report.seconds = time.perf_counter() - t0
+            return report
         encode = rio_io.to_uint8 if dtype == "uint8" else None
         if isinstance(dst, (list, tuple)):
             compute_each = model.shade_tile_each
@@ -465,10 +573,17 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
 
             def compute_each(z, t):
                 return [compute(z, t)]
-        tiles_to_files(dem, dsts, tiles, compute_each, dtype=dtype, nodata=nodata,
-                       creation_options=creation_options, zscale=opts.zscale,
-                       workers=opts.workers, progress=progress, encode=encode, tags=tags,
-                       cog=cog)
+        runner = None
+        if scheduler is not None:
+            runner = _dask_runner(scheduler, src, dem.band, opts)
+        try:
+            tiles_to_files(dem, dsts, tiles, compute_each, dtype=dtype, nodata=nodata,
+                           creation_options=creation_options, zscale=opts.zscale,
+                           workers=opts.workers, progress=progress, encode=encode, tags=tags,
+                           cog=cog, runner=runner)
+        finally:
+            if runner is not None:
+                runner.close()
     report.seconds = time.perf_counter() - t0
     return report
 
@@ -487,7 +602,7 @@ def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, 
 
 
 def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_options, zscale,
-                   workers, progress=None, encode=None, tags=None, cog=False):
+                   workers, progress=None, encode=None, tags=None, cog=False, runner=None):
     """:func:`tiles_to_file` for several outputs: ``compute_each`` returns one array per
     output. All are written atomically and published only when every one is complete;
     ``tags`` (one dict per output, or None) are written as GeoTIFF metadata.
@@ -508,8 +623,54 @@ def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_op
                     data = np.where(np.isnan(data), np.float32(nodata), data)
                 sink.write(tile.core, data)
 
-        run_tiles(tiles, lambda t: dem.read(t.read, zscale), compute_each, write, workers,
-                  progress)
+        if runner is not None:
+            runner(tiles, compute_each, write, progress)
+        else:
+            run_tiles(tiles, lambda t: dem.read(t.read, zscale), compute_each, write, workers,
+                      progress)
+
+
+class _DaskRunner:
+    """Runs a tile plan on a Dask cluster (see :func:`demshade.engine.run_tiles_dask`)."""
+
+    def __init__(self, client, reader, own):
+        self.client, self.reader, self.own = client, reader, own
+
+    def __call__(self, tiles, compute, write, progress):
+        from .engine import run_tiles_dask
+        run_tiles_dask(tiles, self.reader, compute, write, self.client, progress)
+
+    def close(self):
+        if self.own:
+            cluster = self.client.cluster
+            self.client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def _dask_runner(scheduler, src, band, opts):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError("running on a Dask cluster needs the optional extra: "
+                         "pip install 'demshade[dask]'") from None
+    if src == "-" or src.startswith("/vsimem/"):
+        raise InputError("Dask workers open the DEM themselves: give a path they can read, "
+                         "not stdin")
+    reader = rio_io.WindowReader(os.path.abspath(src) if os.path.exists(src) else src, band,
+                                 opts.zscale)
+    if not isinstance(scheduler, str):
+        return _DaskRunner(scheduler, reader, own=False)
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=opts.workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        return _DaskRunner(Client(cluster), reader, own=True)
+    try:
+        client = Client(scheduler, timeout=10)
+    except (OSError, TimeoutError) as e:
+        raise InputError(f"cannot reach the Dask scheduler at {scheduler} ({e}); check the "
+                         "address (tcp://host:8786)") from None
+    return _DaskRunner(client, reader, own=True)
 
 
 def sun_at(dem, when, sun_diameter: float = 0.533) -> tuple[float, float, str]:

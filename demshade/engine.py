@@ -66,3 +66,53 @@ def run_tiles(tiles: Sequence[Tile], read: Callable, compute: Callable, write: C
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
+
+
+def _remote_tile(model_compute, reader, tile):
+    """On a Dask worker: read the tile's window there and shade it."""
+    return model_compute(reader(tile), tile)
+
+
+def run_tiles_dask(tiles: Sequence[Tile], reader: Callable, compute: Callable, write: Callable,
+                   client, progress: Callable[[int, int], None] | None = None,
+                   in_flight: int | None = None):
+    """:func:`run_tiles` on a Dask cluster: the same tiles as distributed tasks.
+
+    ``reader(tile)`` runs on the workers (it must open the raster itself, so
+    the path must be readable there); ``compute`` is shipped once; results
+    come back to this process, where ``write`` writes them by window (one
+    writer). At most ``in_flight`` tiles (default: twice the cluster's
+    threads) are pending at a time, which bounds the memory held here.
+    """
+    from distributed import as_completed
+
+    total = len(tiles)
+    threads = sum(client.nthreads().values()) or 1
+    in_flight = in_flight or 2 * threads
+    [fn] = client.scatter([compute], broadcast=True)
+    [rd] = client.scatter([reader], broadcast=True)
+    queue = list(tiles)
+    futures = {}
+
+    def submit():
+        tile = queue.pop(0)
+        fut = client.submit(_remote_tile, fn, rd, tile, pure=False)
+        futures[fut] = tile
+
+    for _ in range(min(in_flight, len(queue))):
+        submit()
+    done = 0
+    pending = as_completed(list(futures))
+    try:
+        for fut in pending:
+            tile = futures.pop(fut)
+            write(tile, fut.result())
+            done += 1
+            if progress:
+                progress(done, total)
+            if queue:
+                submit()
+                pending.add(list(futures)[-1])
+    except BaseException:
+        client.cancel(list(futures))
+        raise

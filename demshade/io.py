@@ -79,6 +79,22 @@ def input_path(path: str) -> str:
         return _STDIN["mem"].name
 
 
+@dataclass(frozen=True)
+class WindowReader:
+    """Reads tile windows of a DEM by path, opening it where it runs (a Dask worker).
+
+    Picklable: holds the path, band and scale, not an open dataset.
+    """
+
+    path: str
+    band: int
+    zscale: float
+
+    def __call__(self, tile) -> np.ndarray:
+        with bounded_cache(), open_dem(self.path, self.band) as dem:
+            return dem.read(tile.read, self.zscale)
+
+
 #: GDAL block cache for a run, MB, unless GDAL_CACHEMAX is set: every window is
 #: read or written once, so a large cache only adds to peak memory.
 CACHE_MB = 64

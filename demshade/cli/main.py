@@ -31,7 +31,7 @@ def cli(ctx):
 from .animate import animate  # noqa: E402
 from .composite import composite  # noqa: E402
 from .hillshade import hillshade  # noqa: E402
-from .shade import shade  # noqa: E402
+from .shade import plan, shade  # noqa: E402
 from .sky import sky  # noqa: E402
 
 cli.add_command(shade)
@@ -39,3 +39,4 @@ cli.add_command(hillshade)
 cli.add_command(sky)
 cli.add_command(composite)
 cli.add_command(animate)
+cli.add_command(plan)

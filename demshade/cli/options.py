@@ -69,7 +69,11 @@ def emit_json(report, inputs: dict):
         return v
 
     doc = {"inputs": inputs, "options": report.options, "shape": list(report.shape),
-           "cells": report.cells, "tiles": report.tiles,
+           "cells": report.cells, "tiles": report.tiles, "tile_size": report.tile_size,
+           "workers": report.workers,
+           "estimated_memory_mb": None if report.memory_mb is None else round(report.memory_mb),
+           "estimated_seconds": None if report.estimated_seconds is None
+           else round(report.estimated_seconds, 2),
            "halo": dict(zip(("top", "bottom", "left", "right"), report.halo_max, strict=True)),
            "reach_m": report.reach_m, "sun": report.sun, "notes": report.notes,
            "seconds": round(report.seconds, 4), "output": report.output}
@@ -78,3 +82,8 @@ def emit_json(report, inputs: dict):
 cog_opt = click.option("--cog", is_flag=True,
                        help="Write a Cloud Optimized GeoTIFF with overviews (GDAL's COG driver; "
                             "--co then takes COG options such as BLOCKSIZE, COMPRESS).")
+
+memory_opt = click.option("--memory-limit", "memory_limit", default=None,
+                          type=click.FloatRange(min=0, min_open=True), metavar="MB",
+                          help="Peak memory budget, MB (default 1200): tiles shrink, then "
+                               "workers drop, to fit it.")

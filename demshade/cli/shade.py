@@ -7,12 +7,13 @@ import click
 
 from .base import Command
 from .options import (band_opt, check_stdout, composite_opts, creation_opt, emit_json,
-                      cog_opt, json_opt, output_opt, overwrite_opt, quiet_opt, verbose_opt)
+                      cog_opt, json_opt, memory_opt, overwrite_opt, quiet_opt, verbose_opt)
 
 
 @click.command(cls=Command, short_help="Cast soft shadows over a DEM.")
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
-@output_opt
+@click.option("-o", "--output", "output", default=None, type=click.Path(dir_okay=False),
+              help="Output GeoTIFF path (- = stdout). Required unless --dry-run.")
 @click.option("-a", "--azimuth", default=315.0, show_default=True, type=float,
               help="Sun azimuth, degrees clockwise from north (315 = NW light).")
 @click.option("-e", "--altitude", default=45.0, show_default=True,
@@ -60,6 +61,12 @@ from .options import (band_opt, check_stdout, composite_opts, creation_opt, emit
               help="Worker threads (default: all cores).")
 @click.option("--tile-size", type=click.IntRange(16), default=512, show_default=True,
               help="Tile edge, cells (each tile is padded by the halo its shadows need).")
+@memory_opt
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the tiles on a Dask cluster (tcp://host:8786); needs demshade[dask] "
+                   "and a DEM path the workers can read.")
+@click.option("--dask", "local_dask", is_flag=True,
+              help="Run the tiles on a local Dask cluster of --workers processes.")
 @click.option("--dtype", type=click.Choice(["float32", "uint8"]), default="float32",
               show_default=True, help="float32 0..1, or uint8 0..254 with 255 = nodata.")
 @click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
@@ -71,14 +78,17 @@ from .options import (band_opt, check_stdout, composite_opts, creation_opt, emit
 @creation_opt
 @cog_opt
 @overwrite_opt
+@click.option("--dry-run", is_flag=True,
+              help="Print the plan (tiles, halo per side, reach, estimated memory and time) "
+                   "and write nothing.")
 @json_opt
 @verbose_opt
 @quiet_opt
 @click.pass_context
 def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diameter, rays,
           analytic, quality, method, maxsearch, step, zscale, curvature, band, workers, tile_size,
-          dtype, quicklook, over, resampling, stretch, min_light, gamma, creation_options,
-          cog, overwrite, as_json, verbose, quiet):
+          memory_limit, scheduler, local_dask, dtype, quicklook, over, resampling, stretch, min_light, gamma,
+          creation_options, cog, overwrite, dry_run, as_json, verbose, quiet):
     """Cast soft shadows from the sun over DEM and write their intensity to OUTPUT.
 
     Each cell gets the fraction of the sun's disc it sees (1 = full sun, 0 =
@@ -116,9 +126,16 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         kwargs = dict(azimuth=azimuth, altitude=altitude, sun_diameter=sun_diameter,
                       rays=None if analytic else rays, maxsearch=maxsearch, step=step,
                       method=method, quality=quality, zscale=zscale, tile_size=tile_size,
-                      workers=workers, curvature=curvature, lights=parsed, lambert=lambert)
+                      workers=workers, curvature=curvature, lights=parsed, lambert=lambert,
+                      memory_limit=memory_limit)
         if analytic and method == "reference":
             raise InputError("--analytic needs --method march, exact or sweep")
+        if scheduler and local_dask:
+            raise InputError("--scheduler and --dask both choose a cluster; give one")
+        if (scheduler or local_dask) and over:
+            raise InputError("--over runs locally; shade on the cluster, then composite")
+        if output is None and not dry_run:
+            raise InputError("missing -o/--output: where to write the shadows (- for stdout)")
         check_stdout(output, as_json, quicklook)
         if cog and over:
             raise InputError("--cog writes the shadow map; with --over, make a COG of the "
@@ -157,6 +174,14 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         if bar is not None:
             bar.update(done - bar.n)
 
+    if dry_run:
+        report = api.shade_file(dem, output, band=band, dtype=dtype, overwrite=overwrite,
+                                when=when, dry_run=True, **kwargs)
+        if as_json:
+            emit_json(report, {"dem": dem, "over": over})
+        else:
+            print_plan(report)
+        return
     try:
         if over:
             from ..composite import shade_onto
@@ -173,7 +198,7 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
             report = api.shade_file(dem, output, band=band, dtype=dtype,
                                     creation_options=creation, overwrite=overwrite,
                                     progress=progress, on_plan=on_plan, when=when, cog=cog,
-                                    **kwargs)
+                                    scheduler="local" if local_dask else scheduler, **kwargs)
     finally:
         if bar is not None:
             bar.close()
@@ -184,6 +209,29 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)
     if as_json:
         emit_json(report, {"dem": dem, "over": over})
+
+
+def print_plan(report):
+    """The plan, for people, on stdout."""
+    o = report.options
+    h = report.halo_max
+    lights = ", ".join(f"{x['azimuth']:g}/{x['altitude']:g}"
+                       + (f" x{x['weight']:g}" if x["weight"] != 1 else "") for x in o["lights"])
+    lines = [
+        f"raster      {report.shape[0]} x {report.shape[1]} cells; {report.cells}",
+        f"sun         azimuth/altitude {lights}; disc {o['sun_diameter']:g} deg; "
+        f"rays {o['rays']}",
+        f"method      {o['method']}" + (f" (near {o['near']}, passes {o['passes']})"
+                                        if o["method"] == "sweep" else ""),
+        f"reach       {_fmt_reach(report.reach_m)}",
+        f"tiles       {report.tiles} of {report.tile_size} cells; {report.workers} workers",
+        f"halo        top {h[0]}, bottom {h[1]}, left {h[2]}, right {h[3]} cells (largest)",
+        f"memory      about {report.memory_mb:,.0f} MB peak (limit {o['memory_limit_mb']:,.0f} MB)",
+        f"time        about {report.estimated_seconds:,.1f} s (2-core bench machine; "
+        "x0.5..x2)",
+    ]
+    lines += [f"note        {n}" for n in report.notes]
+    click.echo("\n".join(lines))
 
 
 def parse_light(text: str):
@@ -207,3 +255,25 @@ def _fmt_reach(reach):
     if math.isinf(reach):
         return "unlimited (sun at the horizon)"
     return f"{reach:,.0f} m"
+
+
+_NOT_FOR_PLAN = {"output": None, "dry_run": True, "overwrite": False, "quicklook": None,
+                 "cog": False, "creation_options": ()}
+
+
+def _plan(**kwargs):
+    # shade's own callback, in plan's context (same parameter names and sources)
+    return shade.callback.__wrapped__(click.get_current_context(), **_NOT_FOR_PLAN, **kwargs)
+
+
+plan = Command(
+    "plan", callback=_plan, short_help="Print the plan of a shade run; write nothing.",
+    params=[p for p in shade.params if p.name not in _NOT_FOR_PLAN],
+    help="""Print what `demshade shade DEM [options]` would do: tiles, halo per side,
+    reach, estimated memory and time. Takes the same options as shade; writes nothing.
+
+    \b
+    Examples:
+      demshade plan dem.tif --altitude 3
+      demshade plan big.vrt --memory-limit 800 --json
+    """)
