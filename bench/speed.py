@@ -10,6 +10,7 @@ measured here) shades the same DEM and sun from memory.
     python bench/speed.py                 # 1000, 2000, 4000
     python bench/speed.py 8000 10012      # bigger sizes
     python bench/speed.py --reference     # adds the per-ray march, maxsearch 100, 2000^2
+    python bench/speed.py 10012 --lights 5  # the article's map with five lights
 """
 
 import json
@@ -56,8 +57,9 @@ if job["kind"] == "demshade":
     import demshade
     demshade.shade(np.zeros((64, 64)), cellsize=(30, 30), quality=job["quality"])  # warm the JIT cache
     t = time.perf_counter()
+    kw = {"lights": job["lights"]} if job.get("lights") else {"azimuth": 315, "altitude": 30}
     demshade.shade_file(job["src"], job["dst"], overwrite=True, quality=job["quality"],
-                        azimuth=315, altitude=30, rays=10)
+                        rays=10, **kw)
     dt = time.perf_counter() - t
 elif job["kind"] == "reference":
     import rasterio, demshade
@@ -95,9 +97,17 @@ def run(job):
     return json.loads(out.stdout.strip().splitlines()[-1]), None
 
 
+#: five lights at five azimuths, as the background article's DC frames blend
+FIVE = [(315, 30), (255, 20), (15, 25), (135, 35), (200, 40)]
+
+
 def main(argv):
+    nl = int(argv[argv.index("--lights") + 1]) if "--lights" in argv else 1
+    if "--lights" in argv:
+        argv = argv[:argv.index("--lights")] + argv[argv.index("--lights") + 2:]
     sizes = [int(a) for a in argv if a.isdigit()] or [1000, 2000, 4000]
     with_reference = "--reference" in argv
+    lights = [list(x) for x in (FIVE * 4)[:nl]] if nl > 1 else None
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
@@ -106,23 +116,27 @@ def main(argv):
             ins, err = run({"kind": "insolation", "src": src})
             for quality in ("draft", "default"):
                 res, err2 = run({"kind": "demshade", "quality": quality, "src": src,
-                                 "dst": os.path.join(tmp, "out.tif")})
-                rows.append((n, f"demshade {quality} (soft, 10 rays)", res, ins))
+                                 "dst": os.path.join(tmp, "out.tif"), "lights": lights})
+                label = f"demshade {quality} (soft, 10 rays" + (f", {nl} lights)" if lights
+                                                                else ")")
+                rows.append((n, label, res, ins))
             rows.append((n, "insolation shadows (hard)", ins, ins))
             if with_reference and n == 2000:
                 ref, _ = run({"kind": "reference", "src": src, "strip": 20})
                 rows.append((n, "reference per-ray march, maxsearch 100 (extrapolated)", ref, ins))
             os.unlink(src)
             print(f"{n} done", file=sys.stderr, flush=True)
-    lines = ["| cells | method | seconds | ns per cell | peak RSS MB | time / insolation |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| cells | method | seconds | ns per cell | ns per cell per light | peak RSS MB | "
+             "time / insolation |", "|---|---|---|---|---|---|---|"]
     for n, label, res, ins in rows:
         if res is None:
-            lines.append(f"| {n}^2 | {label} | failed | | | |")
+            lines.append(f"| {n}^2 | {label} | failed | | | | |")
             continue
         ratio = f"{res['seconds'] / ins['seconds']:.2f}" if ins else "n/a"
+        per = nl if "lights" in label else 1
         lines.append(f"| {n}^2 | {label} | {res['seconds']:.2f} | "
-                     f"{res['seconds'] / n / n * 1e9:.0f} | {res['rss_mb']:.0f} | {ratio} |")
+                     f"{res['seconds'] / n / n * 1e9:.0f} | {res['seconds'] / n / n / per * 1e9:.0f} "
+                     f"| {res['rss_mb']:.0f} | {ratio} |")
     for label in {r[1] for r in rows}:
         pts = [(r[0] ** 2, r[2]["seconds"]) for r in rows if r[1] == label and r[2]]
         if len(pts) >= 2:
@@ -131,7 +145,8 @@ def main(argv):
     text = "\n".join(lines)
     print(text)
     (HERE / "results").mkdir(exist_ok=True)
-    (HERE / "results" / f"speed_{'_'.join(map(str, sizes))}.md").write_text(text + "\n")
+    tag = "_".join(map(str, sizes)) + (f"_lights{nl}" if nl > 1 else "")
+    (HERE / "results" / f"speed_{tag}.md").write_text(text + "\n")
 
 
 if __name__ == "__main__":

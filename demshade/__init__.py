@@ -6,9 +6,14 @@
 
 __version__ = "0.1.0"
 
-from .api import QUALITY, shade, shade_file  # noqa: E402
-from .errors import DemshadeError, DemshadeWarning, InputError, OutputError  # noqa: E402
-from .sun import Sun  # noqa: E402
+from .api import QUALITY, shade, shade_file
+from .composite import composite_file
+from .errors import DemshadeError, DemshadeWarning, InputError, OutputError
+from .local import hillshade, hillshade_file
+from .sky import sky_file, sky_view
+from .solar import parse_time, sun_position
+from .sun import Light, Sun
 
-__all__ = ["shade", "shade_file", "Sun", "QUALITY", "DemshadeError", "DemshadeWarning",
-           "InputError", "OutputError", "__version__"]
+__all__ = ["shade", "shade_file", "hillshade", "hillshade_file", "sky_view", "sky_file",
+           "composite_file", "sun_position", "parse_time", "Sun", "Light", "QUALITY",
+           "DemshadeError", "DemshadeWarning", "InputError", "OutputError", "__version__"]

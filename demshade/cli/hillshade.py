@@ -58,7 +58,7 @@ def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scal
       demshade hillshade dem_4326.tif -o hs.tif -s 111120   # exactly gdaldem's arithmetic
     """
     from ..errors import InputError
-    from ..hillshade import hillshade_file
+    from ..local import hillshade_file
     from ..io import parse_creation_options
     from .base import setup_logging
 

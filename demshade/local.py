@@ -1,4 +1,4 @@
-"""Local hillshade, formula for formula the same as ``gdaldem hillshade``.
+"""Local illumination: hillshade, formula for formula the same as ``gdaldem hillshade``.
 
 The kernel is :func:`demshade.kernels.local.hillshade`; this module adds the
 array and file APIs. The one deliberate difference from gdaldem is the cell
