@@ -13,6 +13,7 @@ import threading
 from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from typing import Callable, Sequence
 
+from .errors import InputError
 from .tiling import Tile
 
 
@@ -116,3 +117,44 @@ def run_tiles_dask(tiles: Sequence[Tile], reader: Callable, compute: Callable, w
     except BaseException:
         client.cancel(list(futures))
         raise
+
+
+class DaskRunner:
+    """Runs a tile plan on a Dask cluster with :func:`run_tiles_dask`; closes what it opened."""
+
+    def __init__(self, client, reader, own):
+        self.client, self.reader, self.own = client, reader, own
+
+    def __call__(self, tiles, compute, write, progress):
+        run_tiles_dask(tiles, self.reader, compute, write, self.client, progress)
+
+    def close(self):
+        if self.own:
+            cluster = self.client.cluster
+            self.client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def dask_runner(scheduler, reader: Callable, workers: int) -> DaskRunner:
+    """A :class:`DaskRunner` for ``scheduler``: a ``distributed.Client``, an address
+    (``tcp://host:8786``) or ``"local"`` (a ``LocalCluster`` of ``workers`` processes).
+    ``reader(tile)`` must be picklable and open the raster itself (it runs on the workers).
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError("running on a Dask cluster needs the optional extra: "
+                         "pip install 'demshade[dask]'") from None
+    if not isinstance(scheduler, str):
+        return DaskRunner(scheduler, reader, own=False)
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        return DaskRunner(Client(cluster), reader, own=True)
+    try:
+        client = Client(scheduler, timeout=10)
+    except (OSError, TimeoutError) as e:
+        raise InputError(f"cannot reach the Dask scheduler at {scheduler} ({e}); check the "
+                         "address (tcp://host:8786)") from None
+    return DaskRunner(client, reader, own=True)

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from . import io as rio_io
-from .api import RunReport, _cellsizes_from_arg, tiles_to_file
+from .api import RunReport, cellsizes_from_arg, tiles_to_file
 from .engine import default_workers, run_tiles
 from .errors import InputError
 from .grid import CellSizes, cell_sizes, vertical_scale
@@ -92,7 +92,7 @@ def hillshade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, m
     z = np.asarray(elevation)
     if z.ndim != 2 or z.size == 0:
         raise InputError("elevation must be a non-empty 2-D array")
-    model = HillshadeModel(_cellsizes_from_arg(cellsize, z.shape[0]), azimuth, altitude, mode,
+    model = HillshadeModel(cellsizes_from_arg(cellsize, z.shape[0]), azimuth, altitude, mode,
                            gradient, edges)
     zm = z.astype(np.float64) * zfactor
     zm[~np.isfinite(zm)] = np.nan

@@ -39,9 +39,9 @@ def test_plan_halo_faces_the_sun(runner):
 def test_tile_estimate_bounds_the_measured_tile_memory(method):
     z = rough_terrain(300, 300, seed=3, relief=600.0)
     opts = api.resolve_options(altitude=10, method=method, tile_size=512, workers=1)
-    cells = api._cellsizes_from_arg((30.0, 30.0), z.shape[0])
+    cells = api.cellsizes_from_arg((30.0, 30.0), z.shape[0])
     minima = [float(np.nanmin(z))]
-    model, tiles, _, _ = api._plan(z.shape, cells, opts, float(z.max()), minima)
+    model, tiles, _, _ = api.make_plan(z.shape, cells, opts, float(z.max()), minima)
     tile = tiles[0]
     r0, r1, c0, c1 = tile.read
     window = np.ascontiguousarray(z[r0:r1, c0:c1])

@@ -1,0 +1,174 @@
+"""Shading options: the user-facing parameters, validated once, and the run report."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .engine import default_workers
+from .errors import InputError
+from .shader import METHODS
+from .sun import Light, Sun
+
+DEFAULT_TILE = 512
+#: Resident memory of a run before any tile (Python, numpy, Numba's kernels, rasterio and
+#: GDAL's 64 MB block cache), MB: measured by bench/memory.py.
+BASE_MB = 220.0
+#: Default budget for a run's peak resident memory, MB (``--memory-limit``).
+DEFAULT_MEMORY_MB = 1200.0
+
+#: Quality presets: the method and, for the sweep, how many rows next to each
+#: cell are traced exactly (see README "Accuracy" for what each costs and errs).
+QUALITY = {
+    "draft": {"method": "sweep", "near": 4, "passes": 1},
+    "default": {"method": "sweep", "near": 8, "passes": 4},
+    "exact": {"method": "exact", "near": 8, "passes": 4},
+}
+#: Default march step in grid units (see README: step convergence).
+DEFAULT_STEP = 0.05
+#: Standard coefficient of atmospheric refraction, and the Earth's mean radius (m).
+REFRACTION_K = 0.13
+EARTH_RADIUS = 6371008.8
+
+
+@dataclass
+class Options:
+    """Resolved shading options (what actually runs)."""
+
+    lights: list
+    method: str
+    rays: int | None
+    step: float
+    maxsearch: float
+    zscale: float | None  # None: from the raster's vertical unit (files), else 1
+    tile_size: int
+    workers: int
+    near: int = 8
+    passes: int = 4
+    curvature: bool | None = None
+    lambert: bool = False
+    horizon_floor: float | None = None
+    memory_mb: float = 1200.0
+
+    @property
+    def sun(self) -> Sun:
+        """The first (usually only) light's sun."""
+        return self.lights[0].sun
+
+    def describe(self) -> dict:
+        return {"azimuth": self.sun.azimuth, "altitude": self.sun.altitude,
+                "sun_diameter": self.sun.sun_diameter,
+                "lights": [{"azimuth": x.sun.azimuth, "altitude": x.sun.altitude,
+                            "weight": x.weight} for x in self.lights],
+                "lambert": self.lambert, "method": self.method,
+                "rays": self.rays if self.rays is not None else "analytic",
+                "step": self.step, "near": self.near, "passes": self.passes,
+                "maxsearch": None if math.isinf(self.maxsearch) else self.maxsearch,
+                "zscale": self.zscale, "curvature": self.curvature,
+                "memory_limit_mb": self.memory_mb}
+
+
+@dataclass
+class RunReport:
+    """What a run did: options, tiles, halos, timings (for ``-v`` and ``--json``)."""
+
+    options: dict
+    shape: tuple
+    cells: str
+    tiles: int
+    halo_max: tuple
+    reach_m: float | None
+    seconds: float = 0.0
+    output: str | None = None
+    notes: list = field(default_factory=list)
+    sun: str | None = None
+    tile_size: int | None = None
+    workers: int | None = None
+    memory_mb: float | None = None  # estimated peak resident memory
+    estimated_seconds: float | None = None
+
+
+def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10,
+                    maxsearch=None, step=None, method=None, quality="default", zscale=None,
+                    tile_size=None, workers=None, curvature=None, lights=None,
+                    lambert=False, horizon_floor=None, memory_limit=None) -> Options:
+    """Validate user-facing parameters and fill in preset defaults.
+
+    ``lights``, a list of ``(azimuth, altitude)`` or ``(azimuth, altitude,
+    weight)``, replaces ``azimuth`` and ``altitude`` with several suns.
+    """
+    lights = _lights(lights, azimuth, altitude, sun_diameter)
+    if quality not in QUALITY:
+        raise InputError(f"unknown quality {quality!r}; choose one of {', '.join(QUALITY)}")
+    preset = QUALITY[quality]
+    if maxsearch is not None:
+        if not (isinstance(maxsearch, (int, float, np.integer, np.floating)) and maxsearch > 0):
+            raise InputError(f"maxsearch must be a positive number of cells, got {maxsearch}")
+    ms = math.inf if maxsearch is None else float(maxsearch)
+    if method is None:
+        method = preset["method"]
+        if method == "sweep" and math.isfinite(ms):
+            method = "exact"  # the sweep cannot stop early
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if method == "local":
+        if maxsearch is not None:
+            raise InputError("the local method reaches one cell; it takes no maxsearch")
+        ms = 1.0
+    if method == "sweep" and math.isfinite(ms):
+        raise InputError("the sweep method has unlimited reach; use --method exact, march "
+                         "or reference with --maxsearch")
+    if rays is None and method == "reference":
+        raise InputError("the reference method counts rays (no analytic disc): give rays >= 1 "
+                         "or another method")
+    if step is None:
+        step = DEFAULT_STEP
+    if rays is not None and (isinstance(rays, bool) or not isinstance(rays, (int, np.integer))
+                             or rays < 1):
+        raise InputError(f"rays must be a whole number >= 1, got {rays!r}")
+    if zscale is not None and not (isinstance(zscale, (int, float, np.floating))
+                                   and math.isfinite(zscale) and zscale > 0):
+        raise InputError(f"zscale must be a positive number (metres per elevation unit), "
+                         f"got {zscale}")
+    tile_size = tile_size or DEFAULT_TILE
+    if tile_size < 1:
+        raise InputError(f"tile size must be at least 1 cell, got {tile_size}")
+    workers = workers or default_workers()
+    if workers < 1:
+        raise InputError(f"workers must be at least 1, got {workers}")
+    if curvature not in (None, True, False):
+        raise InputError(f"curvature must be None (auto), True or False, got {curvature!r}")
+    if lambert not in (True, False):
+        raise InputError(f"lambert must be True or False, got {lambert!r}")
+    memory_mb = DEFAULT_MEMORY_MB if memory_limit is None else memory_limit
+    if not (isinstance(memory_mb, (int, float)) and math.isfinite(memory_mb)
+            and memory_mb >= BASE_MB + 16):
+        raise InputError(f"memory limit must be at least {BASE_MB + 16:.0f} MB (demshade itself "
+                         f"takes about {BASE_MB:.0f} MB), got {memory_limit!r}")
+    return Options(lights, method, None if rays is None else int(rays), float(step), ms,
+                   None if zscale is None else float(zscale), int(tile_size), int(workers), int(preset["near"]),
+                   int(preset["passes"]), curvature, bool(lambert), horizon_floor,
+                   float(memory_mb))
+
+
+def _lights(lights, azimuth, altitude, sun_diameter) -> list:
+    if lights is None:
+        return [Light(Sun(azimuth, altitude, sun_diameter))]
+    out = []
+    for item in lights:
+        if isinstance(item, Light):
+            out.append(item)
+            continue
+        try:
+            values = [float(v) for v in item]
+        except (TypeError, ValueError):
+            raise InputError(f"a light is (azimuth, altitude[, weight]), got {item!r}") from None
+        if len(values) not in (2, 3):
+            raise InputError(f"a light is (azimuth, altitude[, weight]), got {item!r}")
+        out.append(Light(Sun(values[0], values[1], sun_diameter),
+                         values[2] if len(values) == 3 else 1.0))
+    if not out:
+        raise InputError("give at least one light")
+    return out

@@ -1,0 +1,194 @@
+"""Planning a run: Earth curvature, tiles and halos, tile sizes within a memory budget,
+and the estimated peak memory and time (``demshade plan``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import InputError
+from .grid import CellSizes
+from .options import BASE_MB, EARTH_RADIUS, REFRACTION_K, Options
+from .shader import ShadowModel
+from .tiling import plan_tiles
+
+
+def curvature_coefficient(opts: Options, cells: CellSizes, shape, reach_m):
+    """Earth curvature and refraction for this scene: ``(curv, note)``.
+
+    The surface at ground distance ``s`` drops by ``curv * s**2`` with
+    ``curv = (1 - k) / (2 R)`` (k = 0.13, R = 6371 km). In auto mode it is
+    applied when, at the longest reach any shadow can have here (the relief
+    over the lowest lit altitude, the raster's extent and ``maxsearch``,
+    whichever is least), the drop would tilt horizons by more than a quarter
+    of the angle between two rays (analytic disc: a hundredth of the disc,
+    its result being continuous; point sun: 0.01 deg). ``curv`` is 0 when
+    off.
+    """
+    c = (1.0 - REFRACTION_K) / (2.0 * EARTH_RADIUS)
+    extent = math.hypot(float(cells.dy.sum()), float(cells.dx.mean()) * shape[1])
+    longest = min(reach_m if reach_m is not None else 0.0, extent,
+                  opts.maxsearch * float(max(cells.dx.max(), cells.dy.max())))
+    sd = min(x.sun.sun_diameter for x in opts.lights)
+    spacing = (sd / opts.rays if opts.rays else sd / 100.0) if sd > 0 else 0.01
+    tilt = math.degrees(c * longest)
+    if opts.curvature is False:
+        return 0.0, "curvature off (forced)"
+    if opts.curvature is True:
+        return c, f"curvature and refraction on (forced; {tilt:.3f} deg at {longest / 1e3:.1f} km)"
+    if tilt > 0.25 * spacing:
+        return c, (f"curvature and refraction on: the bulge tilts horizons by {tilt:.3f} deg at "
+                   f"the longest reach, {longest / 1e3:.1f} km")
+    return 0.0, (f"curvature off: {tilt:.4f} deg at the longest reach, {longest / 1e3:.1f} km, "
+                 f"is under a quarter of the {spacing:.3f} deg between rays")
+
+
+def cellsizes_from_arg(cellsize, rows) -> CellSizes:
+    if isinstance(cellsize, CellSizes):
+        return cellsize
+    try:
+        dx, dy = cellsize
+    except (TypeError, ValueError):
+        raise InputError("cellsize must be (dx, dy) in metres") from None
+    dx = np.broadcast_to(np.asarray(dx, dtype=np.float64), (rows,)).copy()
+    dy = np.broadcast_to(np.asarray(dy, dtype=np.float64), (rows,)).copy()
+    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(dy)) and np.all(dx > 0)
+            and np.all(dy > 0)):
+        raise InputError("cell sizes must be positive, finite metres")
+    return CellSizes(dx, dy, "given", "given by the caller")
+
+
+def make_plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
+    """The model, tiles, reach (m) and a curvature note for one tile size."""
+    model = ShadowModel(opts.lights, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
+                        rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch,
+                        near=opts.near, passes=opts.passes, lambert=opts.lambert,
+                        horizon_floor=opts.horizon_floor)
+    reach = _reach(zmax, minima, model.tan_low)
+    model.curv, note = curvature_coefficient(opts, cells, shape, reach)
+    tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
+                       cells.dx, cells.dy, opts.maxsearch, min_halo=1 if opts.lambert else 0)
+    # fewer tiles than workers: each tile shares out its own work
+    model.inner = max(1, opts.workers // len(tiles)) if len(tiles) < opts.workers else 1
+    return model, tiles, reach, note
+
+
+def sweep_tile_size(tile_size: int, tiles, shape) -> int:
+    """Tile edge for the sweep, given a first plan: at least twice the largest halo.
+
+    The sweep processes every cell of a tile's read window, halo included, so
+    tiles much smaller than their halo (a low sun) would redo most of the
+    raster for each tile; the trace methods only trace core cells and keep
+    the asked size.
+    """
+    halo = max(max(t.halo) for t in tiles)
+    if halo <= tile_size // 2:
+        return tile_size
+    return int(min(max(shape), 256 * math.ceil(2 * halo / 256)))
+
+
+def plan_sized(shape, cells, opts, stats):
+    """Plan, and for the sweep re-plan with tiles sized to the halo, within the memory limit.
+
+    ``stats(tile_size)`` returns the highest elevation and the lowest of each
+    core window (metres). The sweep's tiles grow to twice the halo when that
+    fits in ``opts.memory_mb``; any plan whose estimated peak exceeds it is
+    re-planned with smaller tiles, then fewer workers (see :func:`estimate`).
+    """
+    asked = opts.tile_size
+    cache = {}
+
+    def planned(size):
+        if size not in cache:
+            opts.tile_size = size
+            zmax, minima = stats(size)
+            cache[size] = make_plan(shape, cells, opts, zmax, minima)
+        return cache[size]
+
+    model, tiles, reach, note = planned(asked)
+    size = asked
+    if opts.method == "sweep":
+        grown = sweep_tile_size(asked, tiles, shape)
+        g_model, g_tiles = planned(grown)[:2]
+        if grown != asked and estimate(g_model, g_tiles, opts)[0] <= opts.memory_mb:
+            size = grown
+            model, tiles, reach, note = planned(size)
+            note += f"; sweep tiles enlarged to {size} cells (twice the halo)"
+    while estimate(model, tiles, opts)[0] > opts.memory_mb and size > MIN_TILE:
+        size = max(MIN_TILE, size // 2)
+        model, tiles, reach, note = planned(size)
+        note += f"; tiles of {size} cells to stay within --memory-limit {opts.memory_mb:g} MB"
+    while estimate(model, tiles, opts)[0] > opts.memory_mb and opts.workers > 1:
+        opts.workers -= 1
+        model.inner = max(1, opts.workers // len(tiles)) if len(tiles) < opts.workers else 1
+        note += f"; {opts.workers} workers to stay within --memory-limit {opts.memory_mb:g} MB"
+    peak = estimate(model, tiles, opts)[0]
+    if peak > opts.memory_mb:
+        raise InputError(f"this scene needs about {peak:,.0f} MB even with {size}-cell tiles and "
+                         f"one worker (its halo is {max(max(t.halo) for t in tiles):,} cells); "
+                         "raise --memory-limit, or bound the reach with --maxsearch and "
+                         "--method exact")
+    opts.tile_size = size
+    return model, tiles, reach, note
+
+
+MIN_TILE = 64
+
+
+def tile_bytes(model, tile) -> float:
+    """Estimated peak bytes while one tile is shaded (its arrays, not the base).
+
+    Read window ``R`` cells, core ``C`` cells, ``A`` distinct azimuths. Every
+    method holds the float64 window and, per azimuth, a float64 horizon of
+    the core, plus the float64 sum and float32 result. The sweep adds its
+    oriented copy of the window, the running maximum, the re-oriented result
+    and one buffer per thread of the tile: ``8 R (4 + inner)`` in all.
+    """
+    r0, r1, c0, c1 = tile.read
+    read = (r1 - r0) * (c1 - c0)
+    k0, k1, j0, j1 = tile.core
+    core = (k1 - k0) * (j1 - j0)
+    naz = max(1, len(model.azimuths))
+    b = 8.0 * read + core * (8.0 * naz + 12.0)
+    if model.method == "sweep":
+        b += 8.0 * read * (3 + model.inner)
+    return b
+
+
+def estimate(model, tiles, opts) -> tuple[float, float]:
+    """``(peak MB, seconds)`` expected for a plan on a machine like the bench's.
+
+    Peak = :data:`BASE_MB` + the largest tiles that can be in flight at once.
+    Time per cell (2 cores, bench/speed.py): sweep ``40 + 75 * passes`` ns per
+    read cell and azimuth; exact 6 ns per cell of mean reach; march 5.4 ns per
+    step (and per ray for the reference); local 20 ns. An estimate: terrain
+    and hardware change it by a factor of two either way.
+    """
+    conc = max(1, min(opts.workers, len(tiles)))
+    sizes = sorted((tile_bytes(model, t) for t in tiles), reverse=True)
+    peak = BASE_MB + sum(sizes[:conc]) / 2 ** 20
+    naz = max(1, len(model.azimuths))
+    read = sum((t.read[1] - t.read[0]) * (t.read[3] - t.read[2]) for t in tiles)
+    core = sum((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in tiles)
+    halo = max((max(t.halo) for t in tiles), default=0)
+    mean_reach = max(1.0, 0.5 * min(halo, opts.maxsearch))
+    if model.method == "sweep":
+        ns = read * (40.0 + 75.0 * model.passes) * naz
+    elif model.method == "exact":
+        ns = core * 6.0 * mean_reach * naz
+    elif model.method == "local":
+        ns = core * 20.0 * len(model.lights)
+    else:
+        ns = core * 5.4 * mean_reach / model.step * naz
+        if model.method == "reference":
+            ns *= model.rays or 1
+    return peak, ns * 1e-9 * 2.0 / max(1, min(opts.workers, 2 * len(tiles)))
+
+
+def _reach(zmax, minima, tan_low):
+    finite = [m for m in minima if np.isfinite(m)]
+    if not finite or tan_low == math.inf:
+        return None
+    relief = zmax - min(finite)
+    return math.inf if tan_low == 0 and relief > 0 else (relief / tan_low if tan_low else 0.0)
