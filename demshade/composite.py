@@ -206,6 +206,10 @@ def shade_onto(dem: str, imagery: str, dst: str, *, composite_kwargs=None, overw
     ck = {"resampling": "bilinear", "min_light": 0.0, "gamma": 1.0, **(composite_kwargs or {})}
     check_params(ck["resampling"], ck["min_light"], ck["gamma"])
     rio_io.check_output_path(dst, imagery, overwrite)
+    with rio_io.open_raster(imagery, "imagery") as ids:  # fail before the shading, not after
+        if ids.crs is None:
+            raise InputError(f"{imagery}: the imagery has no CRS to line the shadows up with; "
+                             "set one with gdal_edit.py -a_srs")
     parent = os.path.dirname(os.path.abspath(dst))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".shadow.", suffix=".tif",
                                dir=parent)

@@ -120,8 +120,22 @@ def test_over_imagery_frames_are_composites(tmp_path, runner):
     (["--altitudes", "5:10:1"], "goes with --azimuths"),
     (["--every", "5min"], "goes with --date"),
     (["--azimuths", "0:90:45", "--altitudes", "5:60:5"], "same number"),
+    (["--frames", "2", "--mp4", "/nonexistent/a.mp4"], "does not exist"),
+    (["--frames", "2", "--over", "/nonexistent/img.tif"], "no such file"),
 ])
 def test_animate_usage_errors(tmp_path, runner, args, msg):
     res = runner.invoke(cli, ["animate", shared(DEM), "-o", str(tmp_path / "f"), *args])
     assert res.exit_code == 2 and msg in res.output, res.output
     assert not (tmp_path / "f").exists()
+
+
+def test_existing_animation_is_refused_before_any_work(tmp_path, runner):
+    gif = tmp_path / "a.gif"
+    gif.write_bytes(b"old")
+    res = runner.invoke(cli, ["animate", shared(DEM), "-o", str(tmp_path / "f"), "--frames", "2",
+                              "--gif", str(gif)])
+    assert res.exit_code == 2 and "--resume or --overwrite" in res.output
+    assert not (tmp_path / "f").exists() and gif.read_bytes() == b"old"
+    res = runner.invoke(cli, ["animate", shared(DEM), "-o", str(tmp_path / "f"), "--frames", "2",
+                              "--gif", str(gif), "--overwrite"])
+    assert res.exit_code == 0 and Image.open(gif).n_frames == 2

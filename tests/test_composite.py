@@ -170,3 +170,16 @@ def test_composite_errors(tmp_path, runner, case):
     assert len([x for x in res.output.splitlines() if x.startswith("Error")]) == 1
     if case != "exists":
         assert not (tmp_path / "c.tif").exists()
+
+
+def test_shade_over_missing_imagery_fails_before_shading(tmp_path, runner, monkeypatch):
+    import demshade.api
+
+    def never(*a, **k):
+        raise AssertionError("shaded before checking the imagery")
+
+    monkeypatch.setattr(demshade.api, "shade_file", never)
+    res = runner.invoke(cli, ["shade", shared("rmnp_dem.tif"), "-o", str(tmp_path / "o.tif"),
+                              "--over", str(tmp_path / "none.tif")])
+    assert res.exit_code == 1 and "no such file" in res.output
+    assert listdir_clean(tmp_path) == []

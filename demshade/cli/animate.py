@@ -125,6 +125,13 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
         if analytic and method == "reference":
             raise InputError("--analytic needs --method march, exact or sweep")
         creation = parse_creation_options(creation_options)
+        for path in (gif, webp, apng, mp4):
+            if path:
+                check_animation_path(path, replace=resume or overwrite)
+        if over:
+            from ..io import open_raster
+            with open_raster(over, "imagery"):
+                pass
         if date:
             spec = anim.sun_path(dem, date, start, stop, every, tz, band=band,
                                  sun_diameter=sun_diameter)
@@ -165,3 +172,19 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
                                  kind=kind)
             if verbose:
                 click.echo(f"demshade: wrote {path}", err=True)
+
+
+def check_animation_path(path, replace):
+    """An animation output: its folder must exist; an existing file needs --resume/--overwrite."""
+    import os
+
+    from ..errors import InputError
+    from ..io import check_output_path
+
+    try:
+        check_output_path(path, None, replace)
+    except Exception as e:  # OutputError: a usage problem here, found before any work
+        raise InputError(str(e).replace("use --overwrite", "use --resume or --overwrite")) \
+            from None
+    if os.path.isdir(path):
+        raise InputError(f"{path}: is a directory; give an animation file name")
