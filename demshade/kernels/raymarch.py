@@ -273,6 +273,18 @@ def _patch_best(z00, z01, z10, z11, u0, w0, ur, uc, inv_m, s_a, s_b, z0, curv, b
     return True, _ratio_max(P, Q, R, z0, s_a, s_b, best, start)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _below_tangent(z00, z01, z10, z11, z0, best, s_a):
+    """True when no point of the patch can raise the horizon: every corner is at or under
+    ``z0 + best * s_a`` (bilinear heights never exceed the corners, and the patch lies at
+    ground distance >= ``s_a`` > 0; the Earth's bulge only lowers it). False when unsure
+    (a nodata corner, ``s_a == 0`` or a negative ``best``)."""
+    if s_a <= 0.0 or best < 0.0:
+        return False
+    lim = z0 + best * s_a
+    return z00 <= lim and z01 <= lim and z10 <= lim and z11 <= lim
+
+
 @njit(cache=True, nogil=True)
 def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, r0, r1, c0, c1, out):
     """Exact horizon over the bilinear surface, one patch at a time (no step).
@@ -349,8 +361,13 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j, z0, rows, co
         w0 = dc - pc
         ok = False
         if L > 0.0:
-            ok, best = _patch_best(z[ri, ci], z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0, ur,
-                                   uc, 1.0 / m, s_a, s_b, z0, curv, best, not prev_ok)
+            z00 = z[ri, ci]
+            z01 = z[ri, c1_]
+            z10 = z[r1_, ci]
+            z11 = z[r1_, c1_]
+            if not _below_tangent(z00, z01, z10, z11, z0, best, s_a):
+                ok, best = _patch_best(z00, z01, z10, z11, u0, w0, ur, uc, 1.0 / m, s_a, s_b,
+                                       z0, curv, best, not prev_ok)
         prev_ok = ok
         dr += L * ur
         dc += L * uc
@@ -417,9 +434,16 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, r0, r1, 
                 s_b = m * t_end
                 u0 = t * ur - pr
                 w0 = t * uc - pc
-                ok, best = _patch_best(z[ri, ci], z[ri, c1_], z[r1_, ci], z[r1_, c1_], u0, w0,
-                                       ur, uc, inv_m, s_a, s_b, z0, curv, best, not prev_ok)
-                prev_ok = ok
+                z00 = z[ri, ci]
+                z01 = z[ri, c1_]
+                z10 = z[r1_, ci]
+                z11 = z[r1_, c1_]
+                if _below_tangent(z00, z01, z10, z11, z0, best, s_a):
+                    prev_ok = False  # skipped: the next patch evaluates its start itself
+                else:
+                    ok, best = _patch_best(z00, z01, z10, z11, u0, w0, ur, uc, inv_m, s_a, s_b,
+                                           z0, curv, best, not prev_ok)
+                    prev_ok = ok
                 if head <= best * s_b:
                     break  # nothing further can raise the horizon
                 t = t_end
