@@ -51,6 +51,9 @@ class Options:
     lambert: bool = False
     horizon_floor: float | None = None
     memory_mb: float = 1200.0
+    #: the method came from a sweep preset: planning may pick the exact trace instead when the
+    #: scene's reach makes it cheaper (it is also exact)
+    auto_method: bool = False
 
     @property
     def sun(self) -> Sun:
@@ -107,6 +110,7 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
         if not (isinstance(maxsearch, (int, float, np.integer, np.floating)) and maxsearch > 0):
             raise InputError(f"maxsearch must be a positive number of cells, got {maxsearch}")
     ms = math.inf if maxsearch is None else float(maxsearch)
+    auto = method is None and preset["method"] == "sweep" and math.isinf(ms)
     if method is None:
         method = preset["method"]
         if method == "sweep" and math.isfinite(ms):
@@ -150,7 +154,7 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     return Options(lights, method, None if rays is None else int(rays), float(step), ms,
                    None if zscale is None else float(zscale), int(tile_size), int(workers), int(preset["near"]),
                    int(preset["passes"]), curvature, bool(lambert), horizon_floor,
-                   float(memory_mb))
+                   float(memory_mb), auto)
 
 
 def _lights(lights, azimuth, altitude, sun_diameter) -> list:

@@ -71,6 +71,11 @@ def make_plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
                        cells.dx, cells.dy, opts.maxsearch, min_halo=1 if opts.lambert else 0)
     # fewer tiles than workers: each tile shares out its own work
     model.inner = max(1, opts.workers // len(tiles)) if len(tiles) < opts.workers else 1
+    # the longest path any cell can need, in cells (for the time estimates)
+    extent = math.hypot(*shape)
+    cell = float(min(cells.dx.min(), cells.dy.min()))
+    r = reach if reach is not None else 0.0
+    model.reach_cells = min(extent, opts.maxsearch, r / cell if math.isfinite(r) else math.inf)
     return model, tiles, reach, note
 
 
@@ -115,6 +120,18 @@ def plan_sized(shape, cells, opts, stats):
             size = grown
             model, tiles, reach, note = planned(size)
             note += f"; sweep tiles enlarged to {size} cells (twice the halo)"
+    if opts.method == "sweep" and opts.auto_method:
+        # a short reach (a high sun, low relief) makes the exact trace cheaper than the sweep;
+        # halos do not depend on the method, so the exact cost comes from the first plan
+        sweep_s = estimate(model, tiles, opts)[1]
+        exact_s = _exact_seconds(planned(asked)[0], planned(asked)[1], opts)
+        if exact_s < sweep_s:
+            opts.method = "exact"
+            cache.clear()
+            size = asked
+            model, tiles, reach, note = planned(asked)
+            note += (f"; exact trace chosen: cheaper than the sweep for this reach (about "
+                     f"{exact_s:.2g} s against {sweep_s:.2g} s)")
     while estimate(model, tiles, opts)[0] > opts.memory_mb and size > MIN_TILE:
         size = max(MIN_TILE, size // 2)
         model, tiles, reach, note = planned(size)
@@ -156,12 +173,26 @@ def tile_bytes(model, tile) -> float:
     return b
 
 
+def _exact_ns_per_cell(mean_reach: float) -> float:
+    # bench (fractal 2000^2, 2 threads, sun 315 at 60..3 deg): about 40 ns plus 3.6 ns per
+    # cell of mean reach; patches wholly under the horizon line are skipped
+    return 40.0 + 3.6 * mean_reach
+
+
+def _exact_seconds(model, tiles, opts) -> float:
+    naz = max(1, len(model.azimuths))
+    core = sum((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in tiles)
+    mean_reach = max(1.0, 0.5 * model.reach_cells)
+    return core * _exact_ns_per_cell(mean_reach) * naz * 1e-9 * 2.0 / max(
+        1, min(opts.workers, 2 * len(tiles)))
+
+
 def estimate(model, tiles, opts) -> tuple[float, float]:
     """``(peak MB, seconds)`` expected for a plan on a machine like the bench's.
 
     Peak = :data:`BASE_MB` + the largest tiles that can be in flight at once.
-    Time per cell (2 cores, bench/speed.py): sweep ``40 + 75 * passes`` ns per
-    read cell and azimuth; exact 6 ns per cell of mean reach; march 5.4 ns per
+    Time per cell (2 cores, bench/speed.py): sweep ``10 + 63 * passes`` ns per
+    read cell and azimuth; exact ``40 + 3.6 * mean reach`` ns; march 5.4 ns per
     step (and per ray for the reference); local 20 ns. An estimate: terrain
     and hardware change it by a factor of two either way.
     """
@@ -171,12 +202,11 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
     naz = max(1, len(model.azimuths))
     read = sum((t.read[1] - t.read[0]) * (t.read[3] - t.read[2]) for t in tiles)
     core = sum((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in tiles)
-    halo = max((max(t.halo) for t in tiles), default=0)
-    mean_reach = max(1.0, 0.5 * min(halo, opts.maxsearch))
+    mean_reach = max(1.0, 0.5 * model.reach_cells)
     if model.method == "sweep":
-        ns = read * (40.0 + 75.0 * model.passes) * naz
+        ns = read * (10.0 + 63.0 * model.passes) * naz
     elif model.method == "exact":
-        ns = core * 6.0 * mean_reach * naz
+        ns = core * _exact_ns_per_cell(mean_reach) * naz
     elif model.method == "local":
         ns = core * 20.0 * len(model.lights)
     else:

@@ -37,11 +37,12 @@ def test_rotation_frames_equal_single_shade_runs(tmp_path, runner):
 def test_same_azimuth_frames_share_one_pass(tmp_path):
     frames = anim.azimuth_range("300:300:1", "5:45:10")
     assert [f.altitude for f in frames] == [5, 15, 25, 35, 45]
-    # (a shared pass takes its curvature decision for the lowest sun; pin it to compare bits)
-    r = anim.animate(shared(DEM), str(tmp_path / "f"), frames, dtype="float32", curvature=False)
+    # (a shared pass plans curvature and method for its lowest sun; pin both to compare bits)
+    r = anim.animate(shared(DEM), str(tmp_path / "f"), frames, dtype="float32", curvature=False,
+                     method="sweep")
     assert r["passes"] == 1 and len(r["frames"]) == 5
     demshade.shade_file(shared(DEM), str(tmp_path / "one.tif"), azimuth=300, altitude=25,
-                        curvature=False)
+                        curvature=False, method="sweep")
     assert np.array_equal(_read(r["frames"][2]), _read(tmp_path / "one.tif"), equal_nan=True)
 
 

@@ -65,7 +65,8 @@ def test_default_preset_within_one_ray_level_on_real_dems(name, alt):
     for az in (100, 200, 315):
         kw = dict(cellsize=cells, azimuth=az, altitude=alt, rays=10)
         ex = demshade.shade(z, method="exact", **kw)
-        d = demshade.shade(z, quality="default", **kw)
+        # the default preset's sweep itself (high suns may plan the exact trace instead)
+        d = demshade.shade(z, quality="default", method="sweep", **kw)
         ok = ~np.isnan(ex)
         assert (np.abs(ex - d)[ok] <= 0.1 + 1e-6).mean() >= 0.999
 
@@ -87,3 +88,17 @@ def test_nodata_never_blocks_and_stays_nodata():
         s = demshade.shade(z, method=m, **kw)
         assert np.all(np.isnan(s[10:20, 14:16]))
         assert np.all(s[~np.isnan(z)] == 1.0), m
+
+
+def test_default_preset_plans_exact_for_short_reaches_only(tmp_path):
+    """A high sun over gentle terrain: the exact trace is cheaper and is chosen; a low sun
+    over rough terrain keeps the sweep. Either way the result is within the preset's bound."""
+    from conftest import write_tif
+    z = rough_terrain(300, 300, seed=9, relief=600.0).astype("float32")
+    src = write_tif(tmp_path / "d.tif", z)
+    high = demshade.shade_file(src, None, altitude=60, dry_run=True)
+    low = demshade.shade_file(src, None, altitude=3, dry_run=True)
+    assert high.options["method"] == "exact" and "exact trace chosen" in " ".join(high.notes)
+    assert low.options["method"] == "sweep"
+    forced = demshade.shade_file(src, None, altitude=60, method="sweep", dry_run=True)
+    assert forced.options["method"] == "sweep"

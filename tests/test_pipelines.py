@@ -92,7 +92,7 @@ def test_json_summary(tmp_path, runner):
     assert len(lines) == 1
     doc = json.loads(lines[0])
     assert doc["inputs"]["dem"] == src and doc["output"] == str(tmp_path / "o.tif")
-    assert doc["options"]["altitude"] == 20 and doc["options"]["method"] == "sweep"
+    assert doc["options"]["altitude"] == 20 and doc["options"]["method"] in ("sweep", "exact")
     assert set(doc["halo"]) == {"top", "bottom", "left", "right"} and doc["tiles"] >= 1
     assert doc["seconds"] > 0 and doc["shape"] == [107, 143]
     for cmd in ("hillshade", "sky"):
