@@ -32,8 +32,9 @@ CANDIDATES = [
     ("reference, step 0.25", dict(method="reference", step=0.25), True),
     ("reference, step 0.05 (default)", dict(method="reference", step=0.05), True),
     ("march, step 0.25", dict(method="march", step=0.25), False),
-    ("sweep, --quality draft", dict(quality="draft"), False),
-    ("sweep, --quality default", dict(quality="default"), False),
+    ("sweep, --quality draft", dict(quality="draft", method="sweep"), False),
+    ("sweep, --quality default", dict(quality="default", method="sweep"), False),
+    ("--quality default as planned (sweep or exact)", dict(quality="default"), False),
     ("exact, analytic disc", dict(method="exact", rays=None), False),
 ]
 

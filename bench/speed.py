@@ -114,7 +114,7 @@ def main(argv):
             src = os.path.join(tmp, f"dem{n}.tif")
             write_dem(src, fractal_dem(n))
             ins, err = run({"kind": "insolation", "src": src})
-            for quality in ("draft", "default"):
+            for quality in ("draft", "default"):  # as planned: sweep, or exact where cheaper
                 res, err2 = run({"kind": "demshade", "quality": quality, "src": src,
                                  "dst": os.path.join(tmp, "out.tif"), "lights": lights})
                 label = f"demshade {quality} (soft, 10 rays" + (f", {nl} lights)" if lights
