@@ -11,6 +11,7 @@ measured here) shades the same DEM and sun from memory.
     python bench/speed.py 8000 10012      # bigger sizes
     python bench/speed.py --reference     # adds the per-ray march, maxsearch 100, 2000^2
     python bench/speed.py 10012 --lights 5  # the article's map with five lights
+    python bench/speed.py 4000 --azimuth 200  # another sun azimuth (315 is the sweep's best case)
 """
 
 import json
@@ -57,7 +58,8 @@ if job["kind"] == "demshade":
     import demshade
     demshade.shade(np.zeros((64, 64)), cellsize=(30, 30), quality=job["quality"])  # warm the JIT cache
     t = time.perf_counter()
-    kw = {"lights": job["lights"]} if job.get("lights") else {"azimuth": 315, "altitude": 30}
+    kw = ({"lights": job["lights"]} if job.get("lights")
+          else {"azimuth": job.get("azimuth", 315), "altitude": 30})
     demshade.shade_file(job["src"], job["dst"], overwrite=True, quality=job["quality"],
                         rays=10, **kw)
     dt = time.perf_counter() - t
@@ -77,7 +79,7 @@ else:
     from insolation.shadows import shadows
     with rasterio.open(job["src"]) as ds:
         z = ds.read(1).astype(np.float64)
-    sv = insolf.normalvector(60.0, 315.0)  # zenith 60 = altitude 30
+    sv = insolf.normalvector(60.0, float(job.get("azimuth", 315)))  # zenith 60 = altitude 30
     shadows(np.zeros((64, 64)), 30.0, sv)  # warm the JIT
     t = time.perf_counter()
     shadows(z, 30.0, sv)
@@ -102,6 +104,9 @@ FIVE = [(315, 30), (255, 20), (15, 25), (135, 35), (200, 40)]
 
 
 def main(argv):
+    az = float(argv[argv.index("--azimuth") + 1]) if "--azimuth" in argv else 315.0
+    if "--azimuth" in argv:
+        argv = argv[:argv.index("--azimuth")] + argv[argv.index("--azimuth") + 2:]
     nl = int(argv[argv.index("--lights") + 1]) if "--lights" in argv else 1
     if "--lights" in argv:
         argv = argv[:argv.index("--lights")] + argv[argv.index("--lights") + 2:]
@@ -113,10 +118,11 @@ def main(argv):
         for n in sizes:
             src = os.path.join(tmp, f"dem{n}.tif")
             write_dem(src, fractal_dem(n))
-            ins, err = run({"kind": "insolation", "src": src})
+            ins, err = run({"kind": "insolation", "src": src, "azimuth": az})
             for quality in ("draft", "default"):  # as planned: sweep, or exact where cheaper
                 res, err2 = run({"kind": "demshade", "quality": quality, "src": src,
-                                 "dst": os.path.join(tmp, "out.tif"), "lights": lights})
+                                 "dst": os.path.join(tmp, "out.tif"), "lights": lights,
+                                 "azimuth": az})
                 label = f"demshade {quality} (soft, 10 rays" + (f", {nl} lights)" if lights
                                                                 else ")")
                 rows.append((n, label, res, ins))
@@ -145,7 +151,8 @@ def main(argv):
     text = "\n".join(lines)
     print(text)
     (HERE / "results").mkdir(exist_ok=True)
-    tag = "_".join(map(str, sizes)) + (f"_lights{nl}" if nl > 1 else "")
+    tag = ("_".join(map(str, sizes)) + (f"_lights{nl}" if nl > 1 else "")
+           + (f"_az{az:g}" if az != 315.0 else ""))
     (HERE / "results" / f"speed_{tag}.md").write_text(text + "\n")
 
 
