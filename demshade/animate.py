@@ -190,6 +190,12 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
     resolve_options(**shade_kwargs, workers=workers)  # fail early on bad options
     if os.path.exists(frames_dir) and not os.path.isdir(frames_dir):
         raise OutputError(f"{frames_dir}: exists and is not a directory; give a frames folder")
+    from .grid import cell_sizes
+    with rio_io.open_dem(dem, band) as d:  # a bad DEM fails here, before any folder is made
+        cell_sizes(d.grid)
+    if over is not None:
+        with rio_io.open_raster(over, "imagery"):
+            pass
     os.makedirs(frames_dir, exist_ok=True)
     paths = frame_paths(frames_dir, len(frames))
     shading = {k: v for k, v in sorted(shade_kwargs.items()) if k not in ("tile_size",)}

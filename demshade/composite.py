@@ -118,6 +118,13 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
         kw = dict(stretch=stretch, smin=smin, smax=smax, min_light=min_light, gamma=gamma)
 
         def block(win):
+            try:
+                return _block(win)
+            except RasterioError as e:
+                raise InputError(f"{imagery} or {shadow}: cannot read their cells ({e}); a file "
+                                 "may be truncated or corrupt") from None
+
+        def _block(win):
             s = vrt.read(1, window=win)
             if sds.dtypes[0] == "uint8":
                 s = s / np.float32(254.0)

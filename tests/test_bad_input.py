@@ -77,6 +77,27 @@ CASES = [
      "/proc"),
     ("output is the input", ["shade", "{dem}", "-o", "{dem}", "--overwrite"], 1,
      "is the input"),
+    # the other commands share the same input and output handling
+    ("hillshade: missing file", ["hillshade", "{outdir}/nope.tif", "-o", "{out}"], 1,
+     "no such file"),
+    ("hillshade: not a raster", ["hillshade", "{text}", "-o", "{out}"], 1, "not a readable"),
+    ("hillshade: multi-band", ["hillshade", "{multiband}", "-o", "{out}"], 1, "--band"),
+    ("hillshade: bad -s", ["hillshade", "{dem}", "-o", "{out}", "-s", "0"], 2, "scale"),
+    ("sky: all nodata", ["sky", "{allnodata}", "-o", "{out}"], 1, "nodata"),
+    ("sky: 2 directions", ["sky", "{dem}", "-o", "{out}", "-n", "2"], 2, "directions"),
+    ("sky: output is the input", ["sky", "{dem}", "-o", "{dem}", "--overwrite"], 1,
+     "is the input"),
+    ("composite: truncated imagery", ["composite", "{dem}", "{truncated}", "-o", "{out}"], 1,
+     "{truncated}"),
+    ("composite: shadow is not a raster", ["composite", "{text}", "{dem}", "-o", "{out}"], 1,
+     "not a readable"),
+    ("composite: bad resampling", ["composite", "{dem}", "{dem}", "-o", "{out}",
+                                   "--resampling", "magic"], 2, "resampling"),
+    ("animate: rotated DEM", ["animate", "{rotated}", "-o", "{outdir}/frames", "--frames", "2"],
+     1, "rotated"),
+    ("animate: bad fps", ["animate", "{dem}", "-o", "{outdir}/frames", "--fps", "0"], 2, "fps"),
+    ("plan: missing file", ["plan", "{outdir}/nope.tif"], 1, "no such file"),
+    ("shade: --json with -o -", ["shade", "{dem}", "-o", "-", "--json"], 2, "stdout"),
 ]
 
 
