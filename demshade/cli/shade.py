@@ -37,8 +37,9 @@ from .options import (band_opt, check_stdout, composite_opts, creation_opt, emit
               help="Exact fraction of the disc above the horizon instead of counted rays "
                    "(not with --method reference).")
 @click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
-              show_default=True, help="Speed/accuracy preset: draft and default use the sweep, exact "
-              "the exact trace (see README, Accuracy and speed).")
+              show_default=True, help="Speed/accuracy preset: draft and default use the "
+              "sweep (or the exact trace where the scene's reach makes it cheaper), exact the "
+              "exact trace (see README, Accuracy and speed).")
 @click.option("--method", type=click.Choice(["reference", "march", "exact", "sweep", "local"]),
               default=None,
               help="Kernel: reference = one stepped march per ray (the oracle); march = one "
