@@ -356,13 +356,8 @@ def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0
         if label:
             img = _label(img, frame.label)
         imgs.append(img)
-    parent = os.path.dirname(os.path.abspath(dst))
-    if not os.path.isdir(parent):
-        raise OutputError(f"{dst}: the directory {parent} does not exist; create it first")
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".",
-                               suffix=".part" + (".mp4" if kind == "mp4" else ""), dir=parent)
-    os.close(fd)
-    try:
+    with rio_io.atomic_file(dst, "animation",
+                            suffix=".part" + (".mp4" if kind == "mp4" else "")) as tmp:
         if kind == "mp4":
             import imageio.v3 as iio
             arrs = [np.asarray(im.convert("RGB")) for im in imgs]
@@ -376,8 +371,3 @@ def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0
             first, rest = imgs[0], imgs[1:]
             first.save(tmp, format=ANIMATION_FORMATS[kind], save_all=True, append_images=rest,
                        duration=duration, loop=0)
-        rio_io.publish(tmp, dst)
-    except (OSError, ValueError) as e:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise OutputError(f"{dst}: cannot write the animation ({e})") from None

@@ -187,17 +187,8 @@ def _write_image(dst, arr, mask, alpha, dtype, fmt):
     im = Image.fromarray(img, mode=mode)
     if fmt != "JPEG" and not valid.all():
         im.putalpha(Image.fromarray(np.where(valid, 255, 0).astype(np.uint8), mode="L"))
-    parent = os.path.dirname(os.path.abspath(dst))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".", suffix=".part",
-                               dir=parent)
-    os.close(fd)
-    try:
+    with rio_io.atomic_file(dst, "image") as tmp:
         im.save(tmp, format=fmt)
-        rio_io.publish(tmp, dst)
-    except (OSError, ValueError) as e:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise OutputError(f"{dst}: cannot write the image ({e})") from None
 
 
 def shade_onto(dem: str, imagery: str, dst: str, *, composite_kwargs=None, overwrite=False,

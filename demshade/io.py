@@ -208,6 +208,34 @@ def to_stdout(tmp: str):
         os.unlink(tmp)
 
 
+@contextlib.contextmanager
+def atomic_file(dst: str, what: str, suffix: str = ".part"):
+    """Yield a hidden temporary path beside ``dst``; rename it over ``dst`` on success.
+
+    On any error the temporary file is removed and ``dst`` is left as it was;
+    ``OSError`` and ``ValueError`` (what pillow and imageio raise) become one
+    :class:`OutputError` naming ``what`` was being written.
+    """
+    parent = os.path.dirname(os.path.abspath(dst))
+    if not os.path.isdir(parent):
+        raise OutputError(f"{dst}: the directory {parent} does not exist; create it first")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".", suffix=suffix,
+                                   dir=parent)
+    except OSError as e:
+        raise OutputError(f"{dst}: cannot write in {parent} ({e.strerror}); choose a writable "
+                          "location") from None
+    os.close(fd)
+    try:
+        yield tmp
+        _publish(tmp, dst)
+    except (OSError, ValueError) as e:
+        raise OutputError(f"{dst}: cannot write the {what} ({e})") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def publish(tmp: str, dst: str):
     """Rename a finished temporary file over ``dst`` with normal permissions."""
     _publish(tmp, dst)
@@ -404,17 +432,8 @@ def write_quicklook(path: str, intensity: np.ndarray, max_size: int = 2048):
     if scale > 1:
         img = img.resize((round(img.size[0] / scale), round(img.size[1] / scale)),
                          Image.Resampling.LANCZOS)
-    parent = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=ext or ".png",
-                               dir=parent)
-    os.close(fd)
-    try:
+    with atomic_file(path, "quicklook (use .png, .jpg or .webp)", suffix=ext or ".png") as tmp:
         img.save(tmp)
-        _publish(tmp, path)
-    except (OSError, ValueError) as e:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise OutputError(f"{path}: cannot write the quicklook ({e}); use .png, .jpg or .webp") from None
 
 
 def read_intensity(path: str) -> np.ndarray:
