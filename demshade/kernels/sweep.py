@@ -10,11 +10,12 @@ The raster is given *oriented* (see :class:`demshade.paths.SweepGeometry`):
 the sun lies toward row 0 and line ``b`` crosses row ``r`` at column
 ``b + Fi[r] + Ff[r]``. In each row a line's sample is the linear (bilinear on
 a row) interpolation between its two neighbouring cells. Each cell lies
-between two lines, and queries both hulls with its own elevation. Rather
-than interpolating the two lines' horizons (a convex combination of maxima,
-which overestimates), the row of each line's tangent vertex is read on the
-cell's *own* path, a true sample of the cell's profile, and the larger of
-the two slopes is kept. The result is never above the true horizon; it
+between two lines and queries the hull of the nearer one (at most half a
+column away; the farther line never changed the worst case measured by
+``bench/accuracy.py``, and skipping it saves a quarter of a pass). Rather
+than taking the line's horizon (which belongs to another profile), the row
+of the line's tangent vertex is read on the cell's *own* path, a true
+sample of the cell's profile. The result is never above the true horizon; it
 misses a far-field maximum only where neither neighbouring line finds it.
 Samples are taken where a line crosses a row and where it crosses a
 column line (the surface is linear along both), so narrow crests between
@@ -151,14 +152,16 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, part, parts,
                 tops[l] = top
                 if k < -1 or k >= cols:
                     continue
-                # the two cells this line passes between query its hull: the
-                # tangent from (Dr, zc), walking down from the top while the
-                # slope rises (cross-multiplied: all Dr - sD are positive)
+                # the nearer of the two cells this line passes between queries its
+                # hull: the tangent from (Dr, zc), walking down from the top while
+                # the slope rises (cross-multiplied: all Dr - sD are positive)
                 if top >= 0:
                     for side in range(2):
                         kk = k + side
                         if kk < 0 or kk >= cols or (side == 1 and f == 0.0):
                             continue
+                        if (side == 0) == (f > 0.5):
+                            continue  # the other line lies nearer to this cell
                         zc = z[r, kk]
                         if zc != zc:
                             continue
