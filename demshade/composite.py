@@ -82,7 +82,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
     Returns a summary dict (grid, bands, shadow range). See the module
     docstring for the formula and what is kept. ``tags``: GeoTIFF metadata.
     """
-    from rasterio.enums import ColorInterp, Resampling
+    from rasterio.enums import ColorInterp, MaskFlags, Resampling
     from rasterio.errors import RasterioError
     from rasterio.vrt import WarpedVRT
     from rasterio.windows import Window
@@ -113,6 +113,8 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
         except RasterioError as e:
             raise InputError(f"{shadow}: cannot be resampled onto {imagery}'s grid ({e})") from None
         alpha = [k for k, ci in enumerate(ids.colorinterp) if ci == ColorInterp.alpha]
+        # an internal mask band (not nodata, not alpha) is kept as the output's mask
+        per_dataset = MaskFlags.per_dataset in ids.mask_flag_enums[0]
         nodata = ids.nodata
         info = np.iinfo(ids.dtypes[0]) if np.issubdtype(ids.dtypes[0], np.integer) else None
         kw = dict(stretch=stretch, smin=smin, smax=smax, min_light=min_light, gamma=gamma)
@@ -160,7 +162,9 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
                             win = Window(c0, r0, min(BLOCK, ids.width - c0),
                                          min(BLOCK, ids.height - r0))
                             sink.write_bands((r0, r0 + win.height, c0, c0 + win.width),
-                                             block(win))
+                                             block(win),
+                                             ids.read_masks(1, window=win) if per_dataset
+                                             else None)
         finally:
             vrt.close()
         return {"grid": (ids.height, ids.width), "crs": str(ids.crs), "bands": ids.count,

@@ -359,11 +359,15 @@ class AtomicRaster:
             self.ds.update_tags(**self.tags)
         return self
 
-    def write_bands(self, window, data: np.ndarray):
-        """Write all bands ``data[band, rows, cols]`` of one window."""
+    def write_bands(self, window, data: np.ndarray, mask: np.ndarray | None = None):
+        """Write all bands ``data[band, rows, cols]`` of one window, and a dataset mask
+        (0 = nodata, 255 = valid) when given."""
         r0, r1, c0, c1 = window
         try:
-            self.ds.write(data, window=Window(c0, r0, c1 - c0, r1 - r0))
+            w = Window(c0, r0, c1 - c0, r1 - r0)
+            self.ds.write(data, window=w)
+            if mask is not None:
+                self.ds.write_mask(mask, window=w)
         except (OSError, RasterioError) as e:
             raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); check free space "
                               "and permissions") from None

@@ -183,3 +183,21 @@ def test_shade_over_missing_imagery_fails_before_shading(tmp_path, runner, monke
                               "--over", str(tmp_path / "none.tif")])
     assert res.exit_code == 1 and "no such file" in res.output
     assert listdir_clean(tmp_path) == []
+
+
+def test_internal_mask_is_kept(tmp_path):
+    shadow, _, _ = _const_pair(tmp_path, 0.5)
+    img = tmp_path / "masked.tif"
+    rgb = np.full((3, 10, 10), 100, "uint8")
+    mask = np.full((10, 10), 255, "uint8")
+    mask[:3, :3] = 0
+    with rasterio.Env(GDAL_TIFF_INTERNAL_MASK=True), \
+            rasterio.open(img, "w", driver="GTiff", width=10, height=10, count=3,
+                          dtype="uint8", crs="EPSG:32612", photometric="RGB",
+                          transform=from_origin(500100, 4999900, 40, 40)) as ds:
+        ds.write(rgb)
+        ds.write_mask(mask)
+    composite_file(shadow, str(img), str(tmp_path / "o.tif"))
+    with rasterio.open(tmp_path / "o.tif") as o:
+        assert np.array_equal(o.dataset_mask(), mask)
+        assert (o.read()[:, 5:, 5:] == 50).all()
