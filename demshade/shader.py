@@ -177,7 +177,7 @@ class ShadowModel:
                 def part(p, Fi=Fi, Ff=Ff):
                     out_p = np.empty_like(zo)
                     sweep_horizon(zo, Fi, Ff, D, ell, g.per_line, self.tan_low, self.near,
-                                  self.curv, p, self.inner, out_p)
+                                  self.curv, self.passes < 2, p, self.inner, out_p)
                     return out_p
 
                 parts = [part(0)] if pool is None else list(pool.map(part, range(self.inner)))

@@ -11,8 +11,9 @@ the sun lies toward row 0 and line ``b`` crosses row ``r`` at column
 ``b + Fi[r] + Ff[r]``. In each row a line's sample is the linear (bilinear on
 a row) interpolation between its two neighbouring cells. Each cell lies
 between two lines and queries the hull of the nearer one (at most half a
-column away; the farther line never changed the worst case measured by
-``bench/accuracy.py``, and skipping it saves a quarter of a pass). Rather
+column away): with several passes, the farther line never changed the
+worst case measured by ``bench/accuracy.py``, and skipping it saves a
+quarter of a pass; a single pass queries both (``both``). Rather
 than taking the line's horizon (which belongs to another profile), the row
 of the line's tangent vertex is read on the cell's *own* path, a true
 sample of the cell's profile. The result is never above the true horizon; it
@@ -34,7 +35,7 @@ BLOCK = 64  # sweep lines advanced together
 
 
 @njit(cache=True, nogil=True)
-def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, part, parts, out):
+def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, parts, out):
     """Tangent of the horizon angle of every cell of an oriented raster.
 
     Parameters
@@ -57,6 +58,9 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, part, parts,
     curv : float
         Earth curvature and refraction, 1/m (the surface drops ``curv s^2``
         at distance ``s``); applied to the samples read on each cell's path.
+    both : bool
+        Each cell queries both lines it lies between, not only the nearer
+        (for a single pass, where no other pass brings a line close).
     part, parts : int
         Sweep only the ``part``-th of ``parts`` contiguous ranges of lines
         (for threads; the element-wise maximum of all parts is the answer).
@@ -160,7 +164,7 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, part, parts,
                         kk = k + side
                         if kk < 0 or kk >= cols or (side == 1 and f == 0.0):
                             continue
-                        if (side == 0) == (f > 0.5):
+                        if not both and (side == 0) == (f > 0.5):
                             continue  # the other line lies nearer to this cell
                         zc = z[r, kk]
                         if zc != zc:
