@@ -114,18 +114,7 @@ def open_dem(path: str, band: int | None = 1):
     ``band=None`` takes band 1 of a single-band raster and refuses to guess
     on a multi-band one. ``-`` reads the raster from stdin.
     """
-    label, path = path, input_path(path)
-    if not path.startswith("/vsi") and not os.path.exists(path):
-        raise InputError(f"{path}: no such file; check the path")
-    if os.path.isdir(path):
-        raise InputError(f"{path}: is a directory, not a raster; give a DEM file")
-    try:
-        ds = rasterio.open(path)
-    except RasterioError as e:
-        raise InputError(f"{label}: not a readable raster ({_first_line(e)}); "
-                         "give a GeoTIFF or another GDAL-readable DEM") from None
-    path = label
-    try:
+    with open_raster(path, "DEM") as ds:
         if band is None:
             if ds.count > 1:
                 raise InputError(f"{path}: the raster has {ds.count} bands; choose the elevation "
@@ -138,22 +127,24 @@ def open_dem(path: str, band: int | None = 1):
             raise InputError(f"{path}: the raster is empty")
         nd = ds.nodatavals[band - 1]
         yield Dem(ds, band, Grid(ds.transform, ds.crs, (ds.height, ds.width), nd), path)
-    finally:
-        ds.close()
 
 
 @contextlib.contextmanager
 def open_raster(path: str, what: str = "raster"):
-    """Open any GDAL-readable raster for reading; :class:`InputError` if it is not one."""
+    """Open any GDAL-readable raster for reading; :class:`InputError` if it is not one.
+
+    ``-`` reads the raster from stdin; ``what`` names it in messages (DEM, imagery).
+    """
     label, path = path, input_path(path)
     if not path.startswith("/vsi") and not os.path.exists(path):
         raise InputError(f"{path}: no such file; check the {what} path")
     if os.path.isdir(path):
-        raise InputError(f"{path}: is a directory, not a {what} raster")
+        raise InputError(f"{path}: is a directory, not a raster; give a {what} file")
     try:
         ds = rasterio.open(path)
     except RasterioError as e:
-        raise InputError(f"{label}: not a readable {what} raster ({_first_line(e)})") from None
+        raise InputError(f"{label}: not a readable raster ({_first_line(e)}); give a GeoTIFF or "
+                         f"another GDAL-readable {what}") from None
     try:
         yield ds
     finally:
