@@ -116,14 +116,15 @@ def hillshade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, m
 def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="standard",
                    gradient="horn", edges=True, zfactor=None, scale=None, dtype="uint8",
                    creation_options=None, overwrite=False, workers=None, tile_size=512,
-                   progress=None) -> RunReport:
+                   progress=None, cog=False) -> RunReport:
     """Hillshade the DEM ``src`` into a GeoTIFF ``dst`` on its grid.
 
     ``dtype="uint8"`` writes gdaldem's bytes (1..255, nodata 0);
     ``"float32"`` the intensity 0..1 (nodata NaN), for combining with other
     layers. ``zfactor=None`` takes the vertical unit from the band's
     metadata. ``scale`` (gdaldem ``-s``) replaces the ground cell sizes by
-    the pixel size times ``scale``, as gdaldem does.
+    the pixel size times ``scale``, as gdaldem does. ``cog=True`` writes a
+    Cloud Optimized GeoTIFF.
     """
     if dtype not in rio_io.DTYPES:
         raise InputError(f"dtype must be one of {', '.join(rio_io.DTYPES)}, got {dtype!r}")
@@ -161,6 +162,7 @@ def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="s
                            (1, 1, 1, 1), None, output=dst, notes=[znote])
         tiles_to_file(dem, dst, tiles, model.shade_tile, dtype=dtype, nodata=nodata,
                       creation_options=creation_options, zscale=zfactor,
-                      workers=workers or default_workers(), progress=progress, encode=encode)
+                      workers=workers or default_workers(), progress=progress, encode=encode,
+                      cog=cog)
     report.seconds = time.perf_counter() - t0
     return report

@@ -133,3 +133,13 @@ def test_cog_output_validates(tmp_path, runner):
     want, _ = _file_result(tmp_path, runner, src)
     assert np.array_equal(got, want, equal_nan=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.tif", "ref.tif"]
+
+
+@pytest.mark.parametrize("cmd", ["hillshade", "sky"])
+def test_cog_from_the_other_commands(tmp_path, runner, cmd):
+    out = tmp_path / "c.tif"
+    res = runner.invoke(cli, [cmd, shared("exploradores_aster_dem.tif"), "-o", str(out), "--cog"])
+    assert res.exit_code == 0, res.output
+    assert b"LAYOUT=IFDS_BEFORE_DATA" in out.read_bytes()[:400]
+    with rasterio.open(out) as ds:
+        assert ds.tags(ns="IMAGE_STRUCTURE").get("LAYOUT") == "COG" and ds.overviews(1)

@@ -3,8 +3,8 @@
 import click
 
 from .base import Command
-from .options import (band_opt, check_stdout, creation_opt, emit_json, json_opt, output_opt,
-                      overwrite_opt, quiet_opt, verbose_opt, workers_opt)
+from .options import (band_opt, check_stdout, cog_opt, creation_opt, emit_json, json_opt,
+                      output_opt, overwrite_opt, quiet_opt, verbose_opt, workers_opt)
 
 
 @click.command(cls=Command, short_help="Local hillshade, as gdaldem computes it.")
@@ -37,13 +37,14 @@ from .options import (band_opt, check_stdout, creation_opt, emit_json, json_opt,
 @band_opt
 @workers_opt
 @creation_opt
+@cog_opt
 @overwrite_opt
 @json_opt
 @verbose_opt
 @quiet_opt
 @click.pass_context
 def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scale, edges, dtype,
-              band, workers, creation_options, overwrite, as_json, verbose, quiet):
+              band, workers, creation_options, cog, overwrite, as_json, verbose, quiet):
     """Shade each cell of DEM from its own slope (a local model) into OUTPUT.
 
     The formulas are gdaldem hillshade's, so the byte output equals
@@ -71,7 +72,8 @@ def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scal
     report = hillshade_file(dem, output, band=band, azimuth=azimuth, altitude=altitude,
                             mode=mode or "standard", gradient=gradient, edges=edges,
                             zfactor=zfactor, scale=scale, dtype=dtype,
-                            creation_options=creation, overwrite=overwrite, workers=workers)
+                            creation_options=creation, cog=cog, overwrite=overwrite,
+                            workers=workers)
     if verbose:
         click.echo(f"demshade: {report.cells}; {'; '.join(report.notes)}", err=True)
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)

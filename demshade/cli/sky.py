@@ -3,8 +3,8 @@
 import click
 
 from .base import Command
-from .options import (band_opt, check_stdout, creation_opt, emit_json, json_opt, output_opt,
-                      overwrite_opt, quiet_opt, verbose_opt, workers_opt)
+from .options import (band_opt, check_stdout, cog_opt, creation_opt, emit_json, json_opt,
+                      output_opt, overwrite_opt, quiet_opt, verbose_opt, workers_opt)
 
 
 @click.command(cls=Command, short_help="Sky-view factor (sky light) of a DEM.")
@@ -34,13 +34,15 @@ from .options import (band_opt, check_stdout, creation_opt, emit_json, json_opt,
 @click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
               help="Also write a grey preview image (.png, .jpg, .webp).")
 @creation_opt
+@cog_opt
 @overwrite_opt
 @json_opt
 @verbose_opt
 @quiet_opt
 @click.pass_context
 def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zscale, curvature,
-        band, workers, tile_size, dtype, quicklook, creation_options, overwrite, as_json, verbose, quiet):
+        band, workers, tile_size, dtype, quicklook, creation_options, cog, overwrite, as_json,
+        verbose, quiet):
     """Sky-view factor of DEM into OUTPUT: 1 on an open plain, less in valleys.
 
     Horizons come from the same kernels as cast shadows, in N azimuths, with
@@ -66,7 +68,7 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
     report = sky_file(dem, output, directions=directions, weighting=weighting,
                       maxsearch=maxsearch, quality=quality, method=method, zscale=zscale,
                       curvature=curvature, band=band, workers=workers, tile_size=tile_size,
-                      dtype=dtype, creation_options=creation, overwrite=overwrite)
+                      dtype=dtype, creation_options=creation, cog=cog, overwrite=overwrite)
     if quicklook:
         write_quicklook(quicklook, read_intensity(output))
     if verbose:
