@@ -169,6 +169,29 @@ COG_DEFAULTS = {"compress": "DEFLATE", "blocksize": "512", "overview_resampling"
                 "bigtiff": "IF_SAFER"}
 
 
+@contextlib.contextmanager
+def gdal_complaints():
+    """Collect GDAL's warnings about creation options (a bad ``--co`` is only a warning to
+    GDAL, which then silently writes something else)."""
+    import logging
+
+    said = []
+
+    class Catch(logging.Handler):
+        def emit(self, record):
+            msg = record.getMessage()
+            if "creation option" in msg or "value not recognised" in msg:
+                said.append(msg.split(" in ", 1)[-1].strip())
+
+    log = logging.getLogger("rasterio._env")
+    handler = Catch(logging.WARNING)
+    log.addHandler(handler)
+    try:
+        yield said
+    finally:
+        log.removeHandler(handler)
+
+
 def to_cog(tmp: str, options: dict, dtype: str) -> str:
     """Copy the finished GeoTIFF ``tmp`` to a Cloud Optimized GeoTIFF (GDAL's COG driver,
     with overviews); remove ``tmp`` and return the new temporary path."""
@@ -179,11 +202,19 @@ def to_cog(tmp: str, options: dict, dtype: str) -> str:
     opts.update({k.lower(): v for k, v in options.items()})
     out = tmp[:-5] + ".cog.part" if tmp.endswith(".part") else tmp + ".cog"
     try:
-        rio_copy(tmp, out, driver="COG", **opts)
+        with gdal_complaints() as said:
+            rio_copy(tmp, out, driver="COG", **opts)
+        if said:
+            raise OutputError(f"GDAL's COG driver refused a creation option ({said[0]}); fix or "
+                              "drop that --co")
     except (RasterioError, ValueError) as e:
         if os.path.exists(out):
             os.unlink(out)
         raise OutputError(f"cannot write the COG ({_first_line(e)}); check --co options") from None
+    except OutputError:
+        if os.path.exists(out):
+            os.unlink(out)
+        raise
     finally:
         os.unlink(tmp)
     return out
@@ -339,11 +370,16 @@ class AtomicRaster:
                               "writable location") from None
         os.close(fd)
         try:
-            self.ds = rasterio.open(self.tmp, "w", **self.profile)
+            with gdal_complaints() as said:
+                self.ds = rasterio.open(self.tmp, "w", **self.profile)
         except (RasterioError, ValueError, TypeError) as e:
             self._discard()
             raise OutputError(f"{self.dst}: cannot create the output ({_first_line(e)}); "
                               "check --co options and free space") from None
+        if said:
+            self._discard()
+            raise OutputError(f"{self.dst}: GDAL refused a creation option ({said[0]}); fix "
+                              "or drop that --co")
         if self.colorinterp is not None:
             self.ds.colorinterp = self.colorinterp
         if self.tags:
