@@ -272,21 +272,16 @@ def frame_image(path: str, size: int | None = None, stretch=None):
     """A frame GeoTIFF as an 8-bit pillow image (grey shadows, or the composite's colours)."""
     import rasterio
     from PIL import Image
-    from rasterio.enums import ColorInterp
+
+    from .composite import colour_bands, to_image
 
     with rasterio.open(path) as ds:
         if ds.count == 1:
-            a = rio_io.read_intensity(path)
-            img = Image.fromarray(np.where(np.isnan(a), 0, np.rint(np.clip(a, 0, 1) * 255))
-                                  .astype(np.uint8), mode="L")
+            img = Image.fromarray(rio_io.grey(rio_io.read_intensity(path)), mode="L")
         else:
-            colour = [k for k, ci in enumerate(ds.colorinterp) if ci != ColorInterp.alpha][:3]
-            data = ds.read([k + 1 for k in colour]).astype(np.float64)
-            if ds.dtypes[0] != "uint8":
-                lo, hi = stretch if stretch is not None else image_stretch(path)
-                data = (data - lo[:, None, None]) / (hi - lo)[:, None, None] * 255.0
-            data = np.clip(np.rint(data), 0, 255).astype(np.uint8)
-            img = Image.fromarray(np.dstack(list(data)) if data.shape[0] == 3 else data[0])
+            bands = colour_bands(ds.colorinterp)
+            img = to_image(ds.read([b + 1 for b in bands]), ds.dataset_mask() > 0, ds.dtypes[0],
+                           stretch)
     if size and max(img.size) > size:
         k = size / max(img.size)
         img = img.resize((max(1, round(img.size[0] * k)), max(1, round(img.size[1] * k))),
@@ -295,18 +290,15 @@ def frame_image(path: str, size: int | None = None, stretch=None):
 
 
 def image_stretch(path: str):
-    """2..98 % of each colour band over valid pixels (one stretch for all frames)."""
+    """The 2..98 % stretch of a frame's colour bands, to show every frame alike."""
     import rasterio
 
+    from .composite import band_stretch, colour_bands
+
     with rasterio.open(path) as ds:
-        data = ds.read(masked=True)
-    lo, hi = [], []
-    for band in data[:3]:
-        v = band.compressed()
-        a, b = np.percentile(v, [2, 98]) if v.size else (0.0, 1.0)
-        lo.append(a)
-        hi.append(b if b > a else a + 1.0)
-    return np.array(lo), np.array(hi)
+        bands = colour_bands(ds.colorinterp)
+        return band_stretch(ds.read([b + 1 for b in bands]).astype(np.float64),
+                            ds.dataset_mask() > 0)
 
 
 def _label(img, text):

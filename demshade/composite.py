@@ -152,7 +152,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
             if ext in IMAGE_EXTS:
                 arr = block(Window(0, 0, ids.width, ids.height))
                 mask = ids.dataset_mask()
-                _write_image(dst, arr, mask, alpha, ids.dtypes[0], IMAGE_EXTS[ext])
+                _write_image(dst, arr, mask, ids.colorinterp, ids.dtypes[0], IMAGE_EXTS[ext])
             else:
                 profile = rio_io.output_profile_like(ids, creation_options)
                 with rio_io.AtomicRaster(dst, profile, count=ids.count,
@@ -171,26 +171,49 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
                 "dtype": ids.dtypes[0], "shadow_range": (smin, smax), "output": dst}
 
 
-def _write_image(dst, arr, mask, alpha, dtype, fmt):
-    """Bands to an 8-bit PNG/JPEG/WebP: first three (or one) bands, alpha from the mask."""
+def colour_bands(colorinterp) -> list[int]:
+    """The bands an 8-bit image shows (0-based): the first three that are not alpha, or one."""
+    from rasterio.enums import ColorInterp
+
+    colour = [b for b, ci in enumerate(colorinterp) if ci != ColorInterp.alpha]
+    return colour[:3] if len(colour) >= 3 else colour[:1]
+
+
+def band_stretch(data: np.ndarray, valid: np.ndarray):
+    """``(lo, hi)`` per band: the 2nd and 98th percentiles over valid pixels."""
+    lo, hi = [], []
+    for band in data:
+        v = band[valid]
+        a, b = np.percentile(v, [2, 98]) if v.size else (0.0, 1.0)
+        lo.append(a)
+        hi.append(b if b > a else a + 1.0)
+    return np.array(lo), np.array(hi)
+
+
+def to_image(data: np.ndarray, valid: np.ndarray, dtype: str, stretch=None, alpha=False):
+    """Bands ``data[k, rows, cols]`` (3 = RGB, else the first as grey) as a pillow image.
+
+    8-bit data are shown as they are; other dtypes are stretched 2..98 % per band
+    (``stretch`` = ``(lo, hi)`` to reuse one stretch, e.g. for every frame of an
+    animation). ``alpha`` adds transparency where ``valid`` is False.
+    """
     from PIL import Image
 
-    colour = [b for b in range(arr.shape[0]) if b not in alpha]
-    bands = colour[:3] if len(colour) >= 3 else colour[:1]
-    data = arr[bands].astype(np.float64)
-    valid = mask > 0
+    data = np.asarray(data, dtype=np.float64)
     if dtype != "uint8":
-        # non-8-bit imagery: a 2..98 % stretch of each band over valid pixels
-        for k in range(data.shape[0]):
-            v = data[k][valid]
-            lo, hi = (np.percentile(v, [2, 98]) if v.size else (0.0, 1.0))
-            data[k] = (data[k] - lo) / (hi - lo if hi > lo else 1.0) * 255.0
+        lo, hi = stretch if stretch is not None else band_stretch(data, valid)
+        data = (data - lo[:, None, None]) / (hi - lo)[:, None, None] * 255.0
     data = np.clip(np.rint(data), 0, 255).astype(np.uint8)
-    mode = "RGB" if data.shape[0] == 3 else "L"
-    img = np.dstack(list(data)) if mode == "RGB" else data[0]
-    im = Image.fromarray(img, mode=mode)
-    if fmt != "JPEG" and not valid.all():
+    im = Image.fromarray(np.dstack(list(data)) if data.shape[0] == 3 else data[0],
+                         mode="RGB" if data.shape[0] == 3 else "L")
+    if alpha and not valid.all():
         im.putalpha(Image.fromarray(np.where(valid, 255, 0).astype(np.uint8), mode="L"))
+    return im
+
+
+def _write_image(dst, arr, mask, colorinterp, dtype, fmt):
+    """Bands to an 8-bit PNG/JPEG/WebP (:func:`to_image`), nodata transparent but in JPEG."""
+    im = to_image(arr[colour_bands(colorinterp)], mask > 0, dtype, alpha=fmt != "JPEG")
     with rio_io.atomic_file(dst, "image") as tmp:
         im.save(tmp, format=fmt)
 

@@ -445,6 +445,12 @@ def to_uint8(intensity: np.ndarray) -> np.ndarray:
     return out
 
 
+def grey(intensity: np.ndarray) -> np.ndarray:
+    """Intensity 0..1 as 8-bit grey, ``rint(255 i)``; NaN as 0."""
+    return np.where(np.isnan(intensity), 0, np.rint(np.clip(intensity, 0, 1) * 255)).astype(
+        np.uint8)
+
+
 def write_quicklook(path: str, intensity: np.ndarray, max_size: int = 2048):
     """Write intensity 0..1 as a grey PNG/JPEG/WebP (by extension), nodata transparent.
 
@@ -453,9 +459,8 @@ def write_quicklook(path: str, intensity: np.ndarray, max_size: int = 2048):
     """
     from PIL import Image
 
-    grey = np.where(np.isnan(intensity), 0, np.rint(np.clip(intensity, 0, 1) * 255))
-    alpha = np.where(np.isnan(intensity), 0, 255)
-    img = Image.fromarray(np.dstack([grey, alpha]).astype(np.uint8), mode="LA")
+    alpha = np.where(np.isnan(intensity), 0, 255).astype(np.uint8)
+    img = Image.fromarray(np.dstack([grey(intensity), alpha]), mode="LA")
     ext = os.path.splitext(path)[1].lower()
     if ext in (".jpg", ".jpeg"):
         img = img.convert("L")
