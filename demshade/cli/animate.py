@@ -5,14 +5,9 @@ import sys
 import click
 
 from .base import Command
-from .options import (
-    band_opt,
-    composite_opts,
-    creation_opt,
-    quiet_opt,
-    verbose_opt,
-    workers_opt,
-)
+from .options import (analytic_opt, band_opt, composite_opts, creation_opt, curvature_opt,
+                      dtype_opt, lambert_opt, method_opt, quality_opt, quiet_opt, rays_opt,
+                      sun_diameter_opt, verbose_opt, workers_opt, zscale_opt)
 
 
 @click.command(cls=Command, short_help="Frames of a rotating sun or the sun's path; GIF/WebP/APNG/MP4.")
@@ -55,24 +50,17 @@ from .options import (
 @click.option("--over", "over", type=click.Path(dir_okay=False), default=None,
               metavar="IMAGERY", help="Multiply each frame onto this imagery.")
 @composite_opts
-@click.option("--sun-diameter", default=0.533, show_default=True,
-              type=click.FloatRange(0, 20), help="Angular diameter of the sun, degrees.")
-@click.option("-r", "--rays", default=10, show_default=True, type=click.IntRange(1),
-              help="Shadow rays across the sun's disc.")
-@click.option("--analytic", is_flag=True, help="Analytic disc fraction instead of rays.")
-@click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
-              show_default=True, help="Speed/accuracy preset, as for shade.")
-@click.option("--method", type=click.Choice(["reference", "march", "exact", "sweep", "local"]),
-              default=None, help="Kernel, as for shade.")
-@click.option("--lambert", is_flag=True, help="Multiply by the cosine of the incidence angle.")
-@click.option("-z", "--zscale", default=None, type=click.FloatRange(min=0, min_open=True),
-              help="Metres per elevation unit (default: from the band's unit metadata).")
-@click.option("--curvature/--no-curvature", default=None,
-              help="Force Earth curvature and refraction on or off.")
+@sun_diameter_opt
+@rays_opt
+@analytic_opt
+@quality_opt
+@method_opt()
+@lambert_opt
+@zscale_opt
+@curvature_opt
 @band_opt
 @workers_opt
-@click.option("--dtype", type=click.Choice(["float32", "uint8"]), default="uint8",
-              show_default=True, help="Frame data type (uint8 0..254, 255 = nodata).")
+@dtype_opt("uint8", "frame")
 @creation_opt
 @click.option("--resume", is_flag=True, help="Keep frames already complete with these "
               "parameters; make the rest.")

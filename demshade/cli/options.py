@@ -87,3 +87,63 @@ memory_opt = click.option("--memory-limit", "memory_limit", default=None,
                           type=click.FloatRange(min=0, min_open=True), metavar="MB",
                           help="Peak memory budget, MB (default 1200): tiles shrink, then "
                                "workers drop, to fit it.")
+
+
+# -- shading options shared by shade, animate and sky ------------------------------------
+lambert_opt = click.option("--lambert", is_flag=True,
+                           help="Multiply by the cosine of the sun's incidence angle on the "
+                                "slope (absolute, not rescaled to the scene's maximum).")
+sun_diameter_opt = click.option("--sun-diameter", default=0.533, show_default=True,
+                                type=click.FloatRange(0, 20),
+                                help="Angular diameter of the sun, degrees (0 = point light, "
+                                     "hard shadows).")
+rays_opt = click.option("-r", "--rays", default=10, show_default=True, type=click.IntRange(1),
+                        help="Shadow rays across the sun's disc (intensity levels 0, "
+                             "1/rays .. 1).")
+analytic_opt = click.option("--analytic", is_flag=True,
+                            help="Exact fraction of the disc above the horizon instead of "
+                                 "counted rays (not with --method reference).")
+quality_opt = click.option("--quality", type=click.Choice(["draft", "default", "exact"]),
+                           default="default", show_default=True,
+                           help="Speed/accuracy preset: draft and default use the sweep (or "
+                                "the exact trace where the scene's reach makes it cheaper), "
+                                "exact the exact trace (see README, Accuracy and speed).")
+METHOD_HELP = {
+    "reference": "one stepped march per ray (the oracle)",
+    "march": "one stepped march per cell",
+    "exact": "per-patch exact trace per cell",
+    "sweep": "O(n) hull sweep + exact near field",
+    "local": "rays over -90..90 deg with a one-cell reach (the article's local slope "
+             "shading, no cast shadows)",
+}
+
+
+def method_opt(choices=("reference", "march", "exact", "sweep", "local")):
+    """``--method`` restricted to ``choices``."""
+    text = "; ".join(f"{c} = {METHOD_HELP[c]}" for c in choices)
+    return click.option("--method", type=click.Choice(list(choices)), default=None,
+                        help=f"Kernel: {text}. Default: from --quality.")
+
+
+zscale_opt = click.option("-z", "--zscale", default=None,
+                          type=click.FloatRange(min=0, min_open=True),
+                          help="Metres per elevation unit (0.3048 for feet). Default: from the "
+                               "band's unit metadata (m, ft, US survey foot), else 1.")
+curvature_opt = click.option("--curvature/--no-curvature", default=None,
+                             help="Force Earth curvature and refraction (k = 0.13) on or off. "
+                                  "Default: on when the bulge at the longest possible shadow "
+                                  "would change the result.")
+tile_size_opt = click.option("--tile-size", type=click.IntRange(16), default=512,
+                             show_default=True, help="Tile edge, cells (each tile is padded by "
+                                                     "the halo its shadows need).")
+quicklook_opt = click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
+                             help="Also write a grey preview image (.png, .jpg, .webp; at most "
+                                  "2048 px).")
+
+
+def dtype_opt(default="float32", what="output"):
+    """``--dtype`` of intensity rasters: float32 0..1 or uint8 0..254 (255 = nodata)."""
+    return click.option("--dtype", type=click.Choice(["float32", "uint8"]), default=default,
+                        show_default=True,
+                        help=f"{what.capitalize()} data type: float32 0..1, or uint8 0..254 "
+                             "with 255 = nodata.")

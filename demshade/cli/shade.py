@@ -6,8 +6,11 @@ import sys
 import click
 
 from .base import Command
-from .options import (band_opt, check_stdout, composite_opts, creation_opt, emit_json,
-                      cog_opt, json_opt, memory_opt, overwrite_opt, quiet_opt, verbose_opt)
+from .options import (analytic_opt, band_opt, check_stdout, cog_opt, composite_opts,
+                      creation_opt, curvature_opt, dtype_opt, emit_json, json_opt, lambert_opt,
+                      memory_opt, method_opt, overwrite_opt, quality_opt, quicklook_opt,
+                      quiet_opt, rays_opt, sun_diameter_opt, tile_size_opt, verbose_opt,
+                      workers_opt, zscale_opt)
 
 
 @click.command(cls=Command, short_help="Cast soft shadows over a DEM.")
@@ -25,53 +28,29 @@ from .options import (band_opt, check_stdout, composite_opts, creation_opt, emit
               help="Place the sun from date and time at the DEM's centre, e.g. "
                    "2026-06-21T08:00:00-05:00 or ...Z (NREL SPA with refraction; the azimuth "
                    "is turned to grid north). Replaces --azimuth/--altitude.")
-@click.option("--lambert", is_flag=True,
-              help="Multiply by the cosine of the sun's incidence angle on the slope "
-                   "(absolute, not rescaled to the scene's maximum).")
-@click.option("--sun-diameter", default=0.533, show_default=True,
-              type=click.FloatRange(0, 20), help="Angular diameter of the sun, degrees "
-              "(0 = point light, hard shadows).")
-@click.option("-r", "--rays", default=10, show_default=True, type=click.IntRange(1),
-              help="Shadow rays across the sun's disc (intensity levels 0, 1/rays .. 1).")
-@click.option("--analytic", is_flag=True,
-              help="Exact fraction of the disc above the horizon instead of counted rays "
-                   "(not with --method reference).")
-@click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
-              show_default=True, help="Speed/accuracy preset: draft and default use the "
-              "sweep (or the exact trace where the scene's reach makes it cheaper), exact the "
-              "exact trace (see README, Accuracy and speed).")
-@click.option("--method", type=click.Choice(["reference", "march", "exact", "sweep", "local"]),
-              default=None,
-              help="Kernel: reference = one stepped march per ray (the oracle); march = one "
-                   "stepped march per cell; exact = per-patch exact trace per cell; sweep = "
-                   "O(n) hull sweep + exact near field; local = rays over -90..90 deg with a "
-                   "one-cell reach (the article's local slope shading, no cast shadows). "
-                   "Default: from --quality.")
+@lambert_opt
+@sun_diameter_opt
+@rays_opt
+@analytic_opt
+@quality_opt
+@method_opt()
 @click.option("--maxsearch", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Longest shadow ray, cells (default: unlimited, to the raster edge).")
 @click.option("--step", type=click.FloatRange(min=0, min_open=True, max=4), default=None,
               help="March step, cells (reference and march methods). Default: 0.05.")
-@click.option("-z", "--zscale", default=None, type=click.FloatRange(min=0, min_open=True),
-              help="Metres per elevation unit (0.3048 for feet). Default: from the band's unit "
-                   "metadata (m, ft, US survey foot), else 1.")
-@click.option("--curvature/--no-curvature", default=None,
-              help="Force Earth curvature and refraction (k = 0.13) on or off. Default: on "
-                   "when the bulge at the longest possible shadow would change the result.")
+@zscale_opt
+@curvature_opt
 @band_opt
-@click.option("-j", "--workers", type=click.IntRange(1), default=None,
-              help="Worker threads (default: all cores).")
-@click.option("--tile-size", type=click.IntRange(16), default=512, show_default=True,
-              help="Tile edge, cells (each tile is padded by the halo its shadows need).")
+@workers_opt
+@tile_size_opt
 @memory_opt
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run the tiles on a Dask cluster (tcp://host:8786); needs demshade[dask] "
                    "and a DEM path the workers can read.")
 @click.option("--dask", "local_dask", is_flag=True,
               help="Run the tiles on a local Dask cluster of --workers processes.")
-@click.option("--dtype", type=click.Choice(["float32", "uint8"]), default="float32",
-              show_default=True, help="float32 0..1, or uint8 0..254 with 255 = nodata.")
-@click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
-              help="Also write a grey preview image (.png, .jpg, .webp; at most 2048 px).")
+@dtype_opt()
+@quicklook_opt
 @click.option("--over", "over", type=click.Path(dir_okay=False), default=None,
               metavar="IMAGERY", help="Multiply the shadows onto this imagery: OUTPUT is then "
               "the composite on the imagery's grid (see demshade composite).")

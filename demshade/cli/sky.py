@@ -3,8 +3,10 @@
 import click
 
 from .base import Command
-from .options import (band_opt, check_stdout, cog_opt, creation_opt, emit_json, json_opt,
-                      output_opt, overwrite_opt, quiet_opt, verbose_opt, workers_opt)
+from .options import (band_opt, check_stdout, cog_opt, creation_opt, curvature_opt, dtype_opt,
+                      emit_json, json_opt, method_opt, output_opt, overwrite_opt, quality_opt,
+                      quicklook_opt, quiet_opt, tile_size_opt, verbose_opt, workers_opt,
+                      zscale_opt)
 
 
 @click.command(cls=Command, short_help="Sky-view factor (sky light) of a DEM.")
@@ -17,22 +19,15 @@ from .options import (band_opt, check_stdout, cog_opt, creation_opt, emit_json, 
               "cosine = diffuse light from a uniform sky on a horizontal surface.")
 @click.option("--maxsearch", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Search radius, cells (default: unlimited, with the O(n) sweep).")
-@click.option("--quality", type=click.Choice(["draft", "default", "exact"]), default="default",
-              show_default=True, help="Speed/accuracy preset, as for shade.")
-@click.option("--method", type=click.Choice(["march", "exact", "sweep"]), default=None,
-              help="Horizon kernel (default: from --quality; exact when --maxsearch is given).")
-@click.option("-z", "--zscale", default=None, type=click.FloatRange(min=0, min_open=True),
-              help="Metres per elevation unit. Default: from the band's unit metadata, else 1.")
-@click.option("--curvature/--no-curvature", default=None,
-              help="Force Earth curvature and refraction on or off (default: when it matters).")
+@quality_opt
+@method_opt(("march", "exact", "sweep"))
+@zscale_opt
+@curvature_opt
 @band_opt
 @workers_opt
-@click.option("--tile-size", type=click.IntRange(16), default=512, show_default=True,
-              help="Tile edge, cells.")
-@click.option("--dtype", type=click.Choice(["float32", "uint8"]), default="float32",
-              show_default=True, help="float32 0..1, or uint8 0..254 with 255 = nodata.")
-@click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
-              help="Also write a grey preview image (.png, .jpg, .webp).")
+@tile_size_opt
+@dtype_opt()
+@quicklook_opt
 @creation_opt
 @cog_opt
 @overwrite_opt
