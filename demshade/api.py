@@ -97,25 +97,39 @@ def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_d
 def shade_array(elevation, cellsize, opts: Options, *, nodata=None, progress=None,
                 tile_fn=None) -> np.ndarray:
     """:func:`shade` with resolved options; ``tile_fn`` as in :func:`shade_file`."""
+    zm = metres(elevation, opts.zscale or 1.0, nodata)
+    cells = cellsizes_from_arg(cellsize, zm.shape[0])
+    if np.all(np.isnan(zm)):
+        return np.full(zm.shape, np.nan, dtype=np.float32)
+    zmax = float(np.nanmax(zm))
+
+    def stats(size):
+        return zmax, [_nanmin(zm[r0:r1, c0:c1])
+                      for r0, r1, c0, c1 in core_windows(zm.shape, size)]
+
+    model, tiles, _, _ = plan_sized(zm.shape, cells, opts, stats)
+    return tiles_to_array(zm, tiles, tile_fn(model) if tile_fn else model.shade_tile,
+                          opts.workers, progress)
+
+
+def metres(elevation, zscale: float = 1.0, nodata=None) -> np.ndarray:
+    """A 2-D elevation array as float64 metres (``x zscale``) with NaN for nodata, NaN and inf."""
     z = np.asarray(elevation)
     if z.ndim != 2:
         raise InputError(f"elevation must be a 2-D array, got {z.ndim} dimensions")
     if z.size == 0:
         raise InputError("elevation is empty")
-    cells = cellsizes_from_arg(cellsize, z.shape[0])
-    zm = z.astype(np.float64) * (opts.zscale or 1.0)
+    zm = z.astype(np.float64) * zscale
     zm[~np.isfinite(zm)] = np.nan
     if nodata is not None and not math.isnan(nodata):
         zm[z == nodata] = np.nan
-    if np.all(np.isnan(zm)):
-        return np.full(z.shape, np.nan, dtype=np.float32)
-    zmax = float(np.nanmax(zm))
+    return zm
 
-    def stats(size):
-        return zmax, [_nanmin(zm[r0:r1, c0:c1]) for r0, r1, c0, c1 in core_windows(z.shape, size)]
 
-    model, tiles, _, _ = plan_sized(z.shape, cells, opts, stats)
-    out = np.empty(z.shape, dtype=np.float32)
+def tiles_to_array(zm, tiles, compute, workers, progress=None) -> np.ndarray:
+    """Run ``compute(window, tile)`` over ``tiles`` of the array ``zm`` into a new float32
+    array (the array twin of :func:`tiles_to_file`)."""
+    out = np.empty(zm.shape, dtype=np.float32)
 
     def read(tile):
         r0, r1, c0, c1 = tile.read
@@ -125,8 +139,7 @@ def shade_array(elevation, cellsize, opts: Options, *, nodata=None, progress=Non
         r0, r1, c0, c1 = tile.core
         out[r0:r1, c0:c1] = data
 
-    run_tiles(tiles, read, tile_fn(model) if tile_fn else model.shade_tile, write, opts.workers,
-              progress)
+    run_tiles(tiles, read, compute, write, workers, progress)
     return out
 
 

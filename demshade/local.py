@@ -18,11 +18,12 @@ import time
 import numpy as np
 
 from . import io as rio_io
-from .api import RunReport, cellsizes_from_arg, tiles_to_file
-from .engine import default_workers, run_tiles
+from .api import RunReport, cellsizes_from_arg, metres, tiles_to_array, tiles_to_file
+from .engine import default_workers
 from .errors import InputError
 from .grid import CellSizes, cell_sizes, vertical_scale
 from .kernels.local import GRADIENTS, MODES, hillshade as _hillshade_kernel
+from .sun import Sun
 from .tiling import fixed_halo_tiles
 
 #: Byte nodata, as gdaldem writes it.
@@ -37,10 +38,7 @@ def _check(azimuth, altitude, mode, gradient):
     g = _ALIASES.get(str(gradient).lower())
     if g is None:
         raise InputError(f"unknown gradient {gradient!r}; choose Horn or ZevenbergenThorne")
-    if not (isinstance(azimuth, (int, float)) and math.isfinite(azimuth)):
-        raise InputError(f"azimuth must be a finite number of degrees, got {azimuth!r}")
-    if not (isinstance(altitude, (int, float)) and -90.0 <= altitude <= 90.0):
-        raise InputError(f"altitude must be in -90..90 degrees, got {altitude!r}")
+    Sun(azimuth, altitude, 0.0)  # the same angle checks as every light
     return MODES.index(mode), GRADIENTS.index(g)
 
 
@@ -89,28 +87,11 @@ def hillshade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, m
 
     ``1 + 254 * I`` is gdaldem's byte value (``255 * I`` for igor).
     """
-    z = np.asarray(elevation)
-    if z.ndim != 2 or z.size == 0:
-        raise InputError("elevation must be a non-empty 2-D array")
-    model = HillshadeModel(cellsizes_from_arg(cellsize, z.shape[0]), azimuth, altitude, mode,
+    zm = metres(elevation, zfactor, nodata)
+    model = HillshadeModel(cellsizes_from_arg(cellsize, zm.shape[0]), azimuth, altitude, mode,
                            gradient, edges)
-    zm = z.astype(np.float64) * zfactor
-    zm[~np.isfinite(zm)] = np.nan
-    if nodata is not None and not math.isnan(nodata):
-        zm[z == nodata] = np.nan
-    out = np.empty(z.shape, dtype=np.float32)
-    tiles = fixed_halo_tiles(z.shape, tile_size, 1)
-
-    def write(tile, data):
-        r0, r1, c0, c1 = tile.core
-        out[r0:r1, c0:c1] = data
-
-    def read(tile):
-        r0, r1, c0, c1 = tile.read
-        return zm[r0:r1, c0:c1]
-
-    run_tiles(tiles, read, model.shade_tile, write, workers or default_workers())
-    return out
+    return tiles_to_array(zm, fixed_halo_tiles(zm.shape, tile_size, 1), model.shade_tile,
+                          workers or default_workers())
 
 
 def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="standard",

@@ -50,7 +50,7 @@ class Options:
     curvature: bool | None = None
     lambert: bool = False
     horizon_floor: float | None = None
-    memory_mb: float = 1200.0
+    memory_mb: float = DEFAULT_MEMORY_MB
     #: the method came from a sweep preset: planning may pick the exact trace instead when the
     #: scene's reach makes it cheaper (it is also exact)
     auto_method: bool = False
