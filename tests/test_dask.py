@@ -58,3 +58,13 @@ def test_cli_dask_errors(tmp_path, runner):
                               "tcp://127.0.0.1:1"])
     assert res.exit_code == 1 and "Dask scheduler" in res.output, res.output
     assert not (tmp_path / "d.tif").exists()
+
+
+def test_cli_local_dask_cluster(tmp_path, runner):
+    src = shared("storml_elev_nodata.tif")
+    res = runner.invoke(cli, ["shade", src, "-o", str(tmp_path / "d.tif"), "--tile-size", "32",
+                              "--dask", "-j", "2"])
+    assert res.exit_code == 0, res.output
+    demshade.shade_file(src, str(tmp_path / "l.tif"), tile_size=32)
+    assert np.array_equal(_read(tmp_path / "d.tif")[0], _read(tmp_path / "l.tif")[0],
+                          equal_nan=True)
