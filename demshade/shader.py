@@ -39,13 +39,17 @@ import numpy as np
 from .kernels.intensity import count_lit_rays, disc_lit_fraction
 from .kernels.local import hillshade as _hillshade, local_rays
 from .kernels.raymarch import (exact_horizon, exact_horizon_uniform, march_horizon,
-                               raymarch_shade)
-from .kernels.sweep import sweep_horizon
+                               max_pyramid, raymarch_shade)
+from .kernels.sweep import sweep_horizon, sweep_lit
 from .paths import march_directions, plan_sweep
 from .sun import Light
 from .tiling import Tile
 
 METHODS = ("reference", "march", "exact", "sweep", "local")
+_EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
+#: Rows toward the sun that the bounded exact trace traces for every cell before
+#: :func:`sweep_lit` bounds the rest.
+BOUND_NEAR = 1
 
 
 @dataclass
@@ -132,17 +136,43 @@ class ShadowModel:
             lit = [self.horizon_floor]
         self.tan_low = math.tan(math.radians(min(lit))) if lit else math.inf
         self.azimuths = sorted({az for azs in needed for az in azs})
+        # per azimuth, the highest horizon that still matters: above it every light that
+        # needs this azimuth is hidden, so traces may stop there (the sky needs them all)
+        self._ceil = {az: -math.inf for az in self.azimuths}
+        for k, light in enumerate(self.lights):
+            for az in needed[k]:
+                self._ceil[az] = max(self._ceil[az], self._top(k, az))
+        if self.horizon_floor is not None or self.method == "local":
+            self._ceil = {az: math.inf for az in self.azimuths}
         self._dirs = {az: march_directions(self.dx_row, self.dy_row, az) for az in self.azimuths}
         self._uniform = bool(np.all(self.dx_row == self.dx_row[0])
                              and np.all(self.dy_row == self.dy_row[0]))
         self._sweeps = {}
-        if self.method == "sweep":
+        if self.method == "sweep" or (self.method == "exact" and self._uniform):
             self._sweeps = {az: plan_sweep(self.dx_row, self.dy_row, az, self.ncols)
                             for az in self.azimuths}
 
+    def _top(self, k: int, az: float) -> float:
+        """Tangent of light ``k``'s highest ray (or disc edge) seen toward ``az``."""
+        groups = self.groups[k]
+        if groups is not None:
+            return max(float(np.max(g.tan_alt)) for g in groups if g.azimuth == az)
+        sun = self.lights[k].sun
+        if az != sun.azimuth or sun.top >= 90.0:
+            return math.inf  # the part of the disc past the zenith: keep the whole horizon
+        return math.tan(math.radians(sun.top))
+
     # -- horizons -----------------------------------------------------------------
-    def horizon(self, z: np.ndarray, tile: Tile, az: float) -> np.ndarray:
-        """Tangent of the horizon toward ``az`` over the tile's core."""
+    def horizon(self, z: np.ndarray, tile: Tile, az: float, ceil: float = math.inf,
+                pyramid=None) -> np.ndarray:
+        """Tangent of the horizon toward ``az`` over the tile's core.
+
+        Horizons above ``ceil`` (a tangent) may be reported as any value above it
+        (traces stop there); ``pyramid`` is :func:`max_pyramid` of ``z``, built here
+        when not given.
+        """
+        if pyramid is None and self._uniform and self.method in ("exact", "sweep"):
+            pyramid = max_pyramid(z)
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])
         vr, vc, mg = (a[rr] for a in self._dirs[az])
@@ -153,12 +183,16 @@ class ShadowModel:
                           r0, r1, c0, c1, out)
             return out
         if self.method == "exact":
-            self._exact(z, vr, vc, mg, self.maxsearch, tile, out)
+            if self._uniform:
+                self._bounded(z, tile, az, vr, vc, mg, out, ceil, pyramid)
+            else:
+                self._exact(z, vr, vc, mg, self.maxsearch, tile, out, ceil, pyramid)
             return out
         g = self._sweeps[az]
         # near field: exact over the first ``near`` rows (columns) toward the sun
         v = np.abs(vc if g.transpose else vr)
-        self._exact(z, vr, vc, mg, self.near / max(float(v.min()), 1e-12), tile, out)
+        self._exact(z, vr, vc, mg, self.near / max(float(v.min()), 1e-12), tile, out, ceil,
+                    pyramid)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
@@ -190,14 +224,45 @@ class ShadowModel:
         g.orient(full)[...] = best
         return np.maximum(out, full[r0:r1, c0:c1])
 
-    def _exact(self, z, vr, vc, mg, reach, tile, out):
+    def _bounded(self, z, tile, az, vr, vc, mg, out, ceil, pyramid):
+        """The exact horizon, traced only where the answer is not already certain.
+
+        The nearest :data:`BOUND_NEAR` rows toward the sun are traced exactly for
+        every cell; :func:`sweep_lit` then proves, in O(1) per cell, that nothing
+        further can rise above the lowest ray for most lit cells, and a near field
+        above ``ceil`` already hides every light. Only the remaining cells get the
+        full trace (which starts from their near-field horizon). Every answer is
+        the exact trace's: only the work differs.
+        """
+        r0, r1, c0, c1 = tile.core_in_read
+        g = self._sweeps[az]
+        v = np.abs(vc if g.transpose else vr)
+        self._exact(z, vr, vc, mg, min(self.maxsearch, BOUND_NEAR / max(float(v.min()), 1e-12)),
+                    tile, out, ceil, pyramid)
+        orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
+                              slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
+        zo = np.ascontiguousarray(g.orient(z))
+        lit = np.empty(zo.shape, dtype=np.bool_)
+        D = g.D[orr]
+        sweep_lit(zo, g.Fi[orr], g.Ff[orr], D - D[0], self.tan_low, BOUND_NEAR, lit)
+        full = np.empty(z.shape, dtype=np.bool_)
+        g.orient(full)[...] = lit
+        need = ~full[r0:r1, c0:c1]
+        need &= out <= ceil  # NaN cells drop out here
+        if need.any():
+            self._exact(z, vr, vc, mg, self.maxsearch, tile, out, ceil, pyramid, need)
+
+    def _exact(self, z, vr, vc, mg, reach, tile, out, ceil, pyramid, need=None):
+        """Exact trace over the core into ``out`` (only where ``need``, when given)."""
         r0, r1, c0, c1 = tile.core_in_read
 
         def band(a, b):  # rows a..b of the core: disjoint slices of ``out``
             o = out[a - r0:b - r0]
             if self._uniform:
+                sel = _EVERY if need is None else need[a - r0:b - r0]
                 exact_horizon_uniform(z, float(vr[0]), float(vc[0]), float(mg[0]), reach,
-                                      self.zmax, self.curv, self.tan_low, a, b, c0, c1, o)
+                                      self.zmax, self.curv, self.tan_low, ceil, *pyramid,
+                                      sel, a, b, c0, c1, o)
             else:
                 exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, a, b,
                               c0, c1, o)
@@ -250,7 +315,10 @@ class ShadowModel:
         horizons = {}
         if self.method not in ("reference", "local"):
             # one horizon per distinct azimuth, shared by all lights that need it
-            horizons = {az: self.horizon(z, tile, az) for az in self.azimuths}
+            pyramid = max_pyramid(z) if self._uniform and self.method in ("exact", "sweep") \
+                else None
+            horizons = {az: self.horizon(z, tile, az, self._ceil[az], pyramid)
+                        for az in self.azimuths}
         out = []
         for k, light in enumerate(self.lights):
             if not self._lit[k]:

@@ -32,9 +32,9 @@ def test_one_horizon_per_distinct_azimuth(monkeypatch):
     calls = []
     real = shader.ShadowModel.horizon
 
-    def counting(self, z, tile, az):
+    def counting(self, z, tile, az, *args):
         calls.append(az)
-        return real(self, z, tile, az)
+        return real(self, z, tile, az, *args)
 
     monkeypatch.setattr(shader.ShadowModel, "horizon", counting)
     demshade.shade(Z, cellsize=CELL, lights=[(315, 10), (315, 30), (315, 60), (200, 20)],

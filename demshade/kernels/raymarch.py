@@ -378,19 +378,95 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j, z0, rows, co
     return best
 
 
+#: Patches next to each cell that :func:`exact_horizon_uniform` walks without block skipping.
+NEAR_PATCHES = 6
+
+
 @njit(cache=True, nogil=True)
-def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, r0, r1, c0, c1,
-                          out):
+def max_pyramid(z):
+    """Maximum heights of blocks of bilinear patches, for skipping them in a trace.
+
+    Level ``k`` (``k >= 1``) holds, for each block of ``2**k x 2**k`` patch
+    origins, the highest corner of those patches: every point of the
+    bilinear surface inside the block is at or under it (a patch never rises
+    above its corners). The patch with origin ``(r, c)`` has corners
+    ``(r..r+1, c..c+1)``, clamped at the last row and column. Nodata (NaN)
+    corners are ignored (nodata never blocks); an all-nodata block is -inf.
+
+    Returns ``(pyr, off, width, levels)``: all levels packed into one float64
+    array; level ``k``'s block ``(I, J)`` is ``pyr[off[k] + I * width[k] + J]``.
+    Levels run up to the first one that is a single block (``off[0]`` and
+    ``width[0]`` are unused).
+    """
+    rows, cols = z.shape
+    levels = 1
+    while ((rows - 1) >> (levels - 1)) > 0 or ((cols - 1) >> (levels - 1)) > 0:
+        levels += 1
+    off = np.zeros(levels + 1, dtype=np.int64)
+    width = np.zeros(levels + 1, dtype=np.int64)
+    total = 0
+    for k in range(1, levels + 1):
+        h = ((rows - 1) >> k) + 1
+        w = ((cols - 1) >> k) + 1
+        off[k] = total
+        width[k] = w
+        total += h * w
+    pyr = np.full(max(total, 1), -np.inf)
+    # level 1 straight from the corners: rows r..r+2 of the block's two patch rows
+    w1 = width[1]
+    for r in range(rows):
+        rb = r >> 1
+        for c in range(cols):
+            v = z[r, c]
+            if v != v:
+                continue
+            # corner (r, c) belongs to the patches with origins r-1..r, c-1..c
+            for rr in range(max(r - 1, 0) >> 1, rb + 1):
+                for cc in range(max(c - 1, 0) >> 1, (c >> 1) + 1):
+                    q = off[1] + rr * w1 + cc
+                    if v > pyr[q]:
+                        pyr[q] = v
+    for k in range(2, levels + 1):
+        hp = ((rows - 1) >> (k - 1)) + 1
+        wp = width[k - 1]
+        for I in range(hp):
+            for J in range(wp):
+                v = pyr[off[k - 1] + I * wp + J]
+                q = off[k] + (I >> 1) * width[k] + (J >> 1)
+                if v > pyr[q]:
+                    pyr[q] = v
+    return pyr, off, width, levels
+
+
+@njit(cache=True, nogil=True)
+def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, t_ceil, pyr, poff,
+                          pwidth, levels, need, r0, r1, c0, c1, out):
     """:func:`exact_horizon` for grids whose cell size is the same in every row.
 
     The direction ``(ur, uc)`` (unit, grid units) and ``m`` (ground metres
     per grid unit) are then constant along every path, so the patch walk is
-    an incremental DDA: the distance to the next row and column line grows by
-    ``1 / |ur|`` and ``1 / |uc|``, and positions are computed from the path
-    parameter directly (no accumulated rounding). Same results as
-    :func:`exact_horizon` up to rounding.
+    an incremental DDA. Same results as :func:`exact_horizon` up to rounding.
+
+    Past the first :data:`NEAR_PATCHES` patches of a path (where it rarely
+    pays), whole blocks that cannot raise the horizon are skipped: with the
+    block maxima of :func:`max_pyramid` (``pyr, poff, pwidth, levels``;
+    ``levels = 0`` skips nothing), a block whose highest corner is at or
+    under the current horizon line, seen from where the path enters it, is
+    crossed in one step. The level tried grows after each skip and shrinks
+    after each miss. Crossings there are computed from the integer patch
+    counters, so the result does not depend on which blocks were skipped
+    (nor on where a tile starts). No result changes: a skipped block holds no
+    point above the line.
+
+    The trace stops once the horizon exceeds ``t_ceil`` (``inf`` for the true
+    horizon): above it the caller's lights are all hidden anyway.
+
+    ``need`` (bool, the core's shape, or ``(0, 0)`` for every cell) selects
+    the cells traced; a selected cell starts from ``max(t_floor, out[...])``
+    (a tangent its horizon is known to reach) and the others keep ``out``.
     """
     rows, cols = z.shape
+    masked = need.shape[0] > 0
     sr = 1 if ur > 0.0 else (-1 if ur < 0.0 else 0)
     sc = 1 if uc > 0.0 else (-1 if uc < 0.0 else 0)
     d_r = 1.0 / abs(ur) if sr != 0 else math.inf
@@ -400,19 +476,31 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, r0, r1, 
     inv_m = 1.0 / m
     for i in range(r0, r1):
         for j in range(c0, c1):
+            best = t_floor
+            if masked:
+                if not need[i - r0, j - c0]:
+                    continue
+                if out[i - r0, j - c0] > best:
+                    best = out[i - r0, j - c0]
             z0 = z[i, j]
             if z0 != z0:
                 out[i - r0, j - c0] = np.nan
                 continue
             head = zmax - z0
-            best = t_floor
             t = 0.0
             t_r = d_r
             t_c = d_c
             pr = p_r0
             pc = p_c0
             prev_ok = False
+            n = 0
+            far = False
             while t < maxsearch:
+                if n == NEAR_PATCHES:
+                    far = levels > 0
+                    if far:
+                        break
+                n += 1
                 ri = i + pr
                 ci = j + pc
                 if ri < 0 or ci < 0 or ri >= rows or ci >= cols:
@@ -444,6 +532,8 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, r0, r1, 
                     ok, best = _patch_best(z00, z01, z10, z11, u0, w0, ur, uc, inv_m, s_a, s_b,
                                            z0, curv, best, not prev_ok)
                     prev_ok = ok
+                    if best > t_ceil:
+                        break  # the caller's lights are all hidden
                 if head <= best * s_b:
                     break  # nothing further can raise the horizon
                 t = t_end
@@ -456,4 +546,119 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, r0, r1, 
                 else:
                     pc += sc
                     t_c += d_c
+            if far:
+                    t_r = _next_crossing(pr, sr, d_r)
+                    t_c = _next_crossing(pc, sc, d_c)
+                    lev = 1
+                    while t < maxsearch:
+                        ri = i + pr
+                        ci = j + pc
+                        if ri < 0 or ci < 0 or ri >= rows or ci >= cols:
+                            break
+                        s_a = m * t
+                        if best >= 0.0 and lev <= levels:
+                            # the largest block (from level ``lev`` down) under the horizon line
+                            lim = z0 + best * s_a + curv * s_a * s_a
+                            bi = 0
+                            bj = 0
+                            while lev >= 1:
+                                bi = ri >> lev
+                                bj = ci >> lev
+                                if pyr[poff[lev] + bi * pwidth[lev] + bj] <= lim:
+                                    break
+                                lev -= 1
+                            if lev >= 1:
+                                # leave the block: the first patch row / column past it, then the path
+                                # parameter where the path crosses into it
+                                er = (((bi + 1) << lev) if sr > 0 else ((bi << lev) - 1)) - i
+                                ec = (((bj + 1) << lev) if sc > 0 else ((bj << lev) - 1)) - j
+                                tr_x = _next_crossing(er - sr, sr, d_r)
+                                tc_x = _next_crossing(ec - sc, sc, d_c)
+                                if tr_x <= tc_x:
+                                    t = tr_x
+                                    pr = er
+                                    if tc_x == tr_x:
+                                        pc = ec
+                                    elif sc != 0:
+                                        pc = _patch_at(t * uc, sc)
+                                else:
+                                    t = tc_x
+                                    pc = ec
+                                    if sr != 0:
+                                        pr = _patch_at(t * ur, sr)
+                                t_r = _next_crossing(pr, sr, d_r)
+                                t_c = _next_crossing(pc, sc, d_c)
+                                while t_r <= t:  # rounding at a grid line
+                                    pr += sr
+                                    t_r = _next_crossing(pr, sr, d_r)
+                                while t_c <= t:
+                                    pc += sc
+                                    t_c = _next_crossing(pc, sc, d_c)
+                                prev_ok = False
+                                if lev < levels:
+                                    lev += 1
+                                if head <= best * m * t:
+                                    break  # nothing further can raise the horizon
+                                continue
+                            lev = 0
+                        ri = i + pr
+                        ci = j + pc
+                        r1_ = ri + 1
+                        c1_ = ci + 1
+                        if r1_ >= rows:
+                            if sr != 0:
+                                break
+                            r1_ = ri
+                        if c1_ >= cols:
+                            if sc != 0:
+                                break
+                            c1_ = ci
+                        t_end = t_r if t_r < t_c else t_c
+                        if t_end > maxsearch:
+                            t_end = maxsearch
+                        s_b = m * t_end
+                        z00 = z[ri, ci]
+                        z01 = z[ri, c1_]
+                        z10 = z[r1_, ci]
+                        z11 = z[r1_, c1_]
+                        if _below_tangent(z00, z01, z10, z11, z0, best, s_a):
+                            prev_ok = False
+                        else:
+                            ok, best = _patch_best(z00, z01, z10, z11, t * ur - pr, t * uc - pc, ur, uc, inv_m,
+                                                   s_a, s_b, z0, curv, best, not prev_ok)
+                            prev_ok = ok
+                            if best > t_ceil:
+                                break
+                        lev = 1
+                        if head <= best * s_b:
+                            break
+                        t = t_end
+                        if t_r <= t_c:
+                            if t_r == t_c:
+                                pc += sc
+                                t_c = _next_crossing(pc, sc, d_c)
+                            pr += sr
+                            t_r = _next_crossing(pr, sr, d_r)
+                        else:
+                            pc += sc
+                            t_c = _next_crossing(pc, sc, d_c)
             out[i - r0, j - c0] = best
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _next_crossing(p, s, d):
+    """Path parameter (grid units) where the path leaves patch ``p`` (relative to the cell)
+    along one axis: direction sign ``s``, ``d`` = 1 / |direction component|."""
+    if s > 0:
+        return (p + 1) * d
+    if s < 0:
+        return (-p) * d
+    return math.inf
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _patch_at(x, s):
+    """Relative patch index holding the path just after offset ``x`` (direction sign ``s``)."""
+    if s > 0:
+        return int(math.floor(x))
+    return int(math.ceil(x)) - 1

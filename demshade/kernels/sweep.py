@@ -239,3 +239,85 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
         for c in range(cols):
             if z[r, c] != z[r, c]:
                 out[r, c] = np.nan
+
+
+@njit(cache=True, nogil=True)
+def sweep_lit(z, Fi, Ff, D, t_low, near, out):
+    """Cells whose far field certainly cannot rise above the tangent ``t_low``.
+
+    ``z`` is oriented as for :func:`sweep_horizon` (sun toward row 0, lines
+    ``b + Fi[r] + Ff[r]``, ``D`` the ground distance of each row along a line).
+    The path of a cell lies, at every row, less than one column to the right of
+    the line at or left of it (paths are translates of the lines), so between
+    rows ``r' - 1`` and ``r'`` it only touches bilinear patches whose corners lie
+    in those two rows and in the line's columns ``k .. k + 2`` (``k .. k + 3`` where
+    the line steps a column); no point there is higher than the highest of those
+    corners, and none is nearer to the cell than row ``r'``. A cell in row ``r``
+    is marked (``out[r, c] = True``) when, for every ``r' <= r - near``, that
+    highest corner is at or under ``z[r, c] + t_low * (D[r] - D[r'])``: a running
+    maximum along each line, O(1) per cell. The rows ``r - near < r' <= r`` are the
+    caller's (the exact trace). Earth curvature only lowers the far field, so it
+    is left out (the test stays conservative). Nodata never blocks; rows past an
+    edge of the raster hold no surface.
+    """
+    rows, cols = z.shape
+    out[:, :] = False
+    if rows == 0 or cols == 0:
+        return
+    # E[r, k + 2] = highest valid corner of rows r - 1, r and columns k .. k + 2
+    E = np.full((rows, cols + 2), -np.inf)
+    H = np.full(cols + 2, -np.inf)
+    Hp = np.full(cols + 2, -np.inf)
+    for r in range(rows):
+        for q in range(cols + 2):
+            Hp[q] = H[q]
+            m = -np.inf
+            for c in range(q - 2, q + 1):
+                if 0 <= c < cols:
+                    v = z[r, c]
+                    if v > m:  # False for NaN
+                        m = v
+            H[q] = m
+            E[r, q] = m if m > Hp[q] else Hp[q]
+    fmin = Fi[0]
+    fmax = Fi[0]
+    for r in range(rows):
+        if Fi[r] < fmin:
+            fmin = Fi[r]
+        if Fi[r] > fmax:
+            fmax = Fi[r]
+    b_first = -fmax - 2
+    b_last = cols - fmin
+    nl = b_last - b_first + 1
+    M = np.full(nl, -np.inf)  # per line: running max of (corner height + t_low * D[r'])
+    ring = np.full((near, nl), -np.inf)  # the last ``near`` rows wait before joining M
+    for r in range(rows):
+        slot = r % near
+        if r >= near:
+            for L in range(nl):
+                w = ring[slot, L]
+                if w > M[L]:
+                    M[L] = w
+        # cells of row r against their line (the one at or left of each cell)
+        base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
+        lim0 = t_low * D[r]
+        for c in range(cols):
+            v = z[r, c]
+            out[r, c] = M[c - base] <= v + lim0  # False for NaN
+        # this row's segment (rows r - 1 .. r) of every line
+        for L in range(nl):
+            ring[slot, L] = -np.inf
+        if r == 0:
+            continue
+        dk = Fi[r - 1] - Fi[r]
+        wD = t_low * D[r]
+        for L in range(nl):
+            q = b_first + L + Fi[r] + 2
+            e = E[r, q] if 0 <= q < cols + 2 else -np.inf
+            q2 = q + dk
+            if dk != 0 and 0 <= q2 < cols + 2:
+                e2 = E[r, q2]
+                if e2 > e:
+                    e = e2
+            if e > -np.inf:
+                ring[slot, L] = e + wD
