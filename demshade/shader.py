@@ -47,6 +47,7 @@ from .tiling import Tile
 
 METHODS = ("reference", "march", "exact", "sweep", "local")
 _EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
+_NO_PYRAMID = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 0)
 #: Rows toward the sun that the bounded exact trace traces for every cell before
 #: :func:`sweep_lit` bounds the rest.
 BOUND_NEAR = 1
@@ -164,15 +165,15 @@ class ShadowModel:
 
     # -- horizons -----------------------------------------------------------------
     def horizon(self, z: np.ndarray, tile: Tile, az: float, ceil: float = math.inf,
-                pyramid=None) -> np.ndarray:
+                pyramid: list | None = None) -> np.ndarray:
         """Tangent of the horizon toward ``az`` over the tile's core.
 
         Horizons above ``ceil`` (a tangent) may be reported as any value above it
-        (traces stop there); ``pyramid`` is :func:`max_pyramid` of ``z``, built here
-        when not given.
+        (traces stop there). ``pyramid`` is a list that holds :func:`max_pyramid` of
+        ``z`` once a trace needs it (shared between azimuths).
         """
-        if pyramid is None and self._uniform and self.method in ("exact", "sweep"):
-            pyramid = max_pyramid(z)
+        if pyramid is None:
+            pyramid = []
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])
         vr, vc, mg = (a[rr] for a in self._dirs[az])
@@ -191,8 +192,7 @@ class ShadowModel:
         g = self._sweeps[az]
         # near field: exact over the first ``near`` rows (columns) toward the sun
         v = np.abs(vc if g.transpose else vr)
-        self._exact(z, vr, vc, mg, self.near / max(float(v.min()), 1e-12), tile, out, ceil,
-                    pyramid)
+        self._exact(z, vr, vc, mg, self.near / max(float(v.min()), 1e-12), tile, out, ceil)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
@@ -238,7 +238,7 @@ class ShadowModel:
         g = self._sweeps[az]
         v = np.abs(vc if g.transpose else vr)
         self._exact(z, vr, vc, mg, min(self.maxsearch, BOUND_NEAR / max(float(v.min()), 1e-12)),
-                    tile, out, ceil, pyramid)
+                    tile, out, ceil)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
@@ -252,16 +252,25 @@ class ShadowModel:
         if need.any():
             self._exact(z, vr, vc, mg, self.maxsearch, tile, out, ceil, pyramid, need)
 
-    def _exact(self, z, vr, vc, mg, reach, tile, out, ceil, pyramid, need=None):
-        """Exact trace over the core into ``out`` (only where ``need``, when given)."""
+    def _exact(self, z, vr, vc, mg, reach, tile, out, ceil, pyramid=None, need=None):
+        """Exact trace over the core into ``out`` (only where ``need``, when given).
+
+        ``pyramid`` (a holder list, see :meth:`horizon`) enables block skipping: it
+        pays on long paths only, so short near-field traces go without.
+        """
         r0, r1, c0, c1 = tile.core_in_read
+        pyr = _NO_PYRAMID
+        if pyramid is not None and self._uniform:
+            if not pyramid:
+                pyramid.append(max_pyramid(z))
+            pyr = pyramid[0]
 
         def band(a, b):  # rows a..b of the core: disjoint slices of ``out``
             o = out[a - r0:b - r0]
             if self._uniform:
                 sel = _EVERY if need is None else need[a - r0:b - r0]
                 exact_horizon_uniform(z, float(vr[0]), float(vc[0]), float(mg[0]), reach,
-                                      self.zmax, self.curv, self.tan_low, ceil, *pyramid,
+                                      self.zmax, self.curv, self.tan_low, ceil, *pyr,
                                       sel, a, b, c0, c1, o)
             else:
                 exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, a, b,
@@ -315,8 +324,7 @@ class ShadowModel:
         horizons = {}
         if self.method not in ("reference", "local"):
             # one horizon per distinct azimuth, shared by all lights that need it
-            pyramid = max_pyramid(z) if self._uniform and self.method in ("exact", "sweep") \
-                else None
+            pyramid = []  # built by the first trace that needs it
             horizons = {az: self.horizon(z, tile, az, self._ceil[az], pyramid)
                         for az in self.azimuths}
         out = []

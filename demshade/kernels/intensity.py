@@ -21,10 +21,21 @@ def count_lit_rays(tan_h, ray_tan, counts):
     ``tan_h``'s shape; NaN cells are left alone.
     """
     rows, cols = tan_h.shape
+    lo = np.inf
+    hi = -np.inf
+    for t in ray_tan:
+        lo = min(lo, t)
+        hi = max(hi, t)
+    every = ray_tan.size
     for i in range(rows):
         for j in range(cols):
             h = tan_h[i, j]
             if h != h:
+                continue
+            if h <= lo:  # the common cases first: every ray escapes, or none
+                counts[i, j] += every
+                continue
+            if h > hi:
                 continue
             n = 0
             for t in ray_tan:

@@ -342,6 +342,10 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j, z0, rows, co
         L = tr if tr < tc else tc
         if g + L > maxsearch:
             L = maxsearch - g
+            if L < 1e-9:
+                # a rounding residue where the reach ends on a grid line: its midpoint
+                # would pick a patch the path has already left
+                break
         # the patch holding this segment, from its midpoint
         mr = dr + 0.5 * L * ur
         mc = dc + 0.5 * L * uc
@@ -497,9 +501,8 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, t_ceil, 
             far = False
             while t < maxsearch:
                 if n == NEAR_PATCHES:
-                    far = levels > 0
-                    if far:
-                        break
+                    far = True  # (also without a pyramid: the same crossings, the same result)
+                    break
                 n += 1
                 ri = i + pr
                 ci = j + pc

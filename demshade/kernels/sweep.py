@@ -265,20 +265,22 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, out):
     if rows == 0 or cols == 0:
         return
     # E[r, k + 2] = highest valid corner of rows r - 1, r and columns k .. k + 2
-    E = np.full((rows, cols + 2), -np.inf)
+    E = np.empty((rows, cols + 2))
+    zp = np.full(cols + 4, -np.inf)  # the row, nodata as -inf, two pads each side
     H = np.full(cols + 2, -np.inf)
-    Hp = np.full(cols + 2, -np.inf)
     for r in range(rows):
+        for c in range(cols):
+            v = z[r, c]
+            zp[c + 2] = v if v == v else -np.inf
         for q in range(cols + 2):
-            Hp[q] = H[q]
-            m = -np.inf
-            for c in range(q - 2, q + 1):
-                if 0 <= c < cols:
-                    v = z[r, c]
-                    if v > m:  # False for NaN
-                        m = v
+            a = zp[q]
+            b = zp[q + 1]
+            c = zp[q + 2]
+            m = a if a > b else b
+            m = m if m > c else c
+            h = H[q]
+            E[r, q] = m if m > h else h
             H[q] = m
-            E[r, q] = m if m > Hp[q] else Hp[q]
     fmin = Fi[0]
     fmax = Fi[0]
     for r in range(rows):
@@ -290,10 +292,10 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, out):
     b_last = cols - fmin
     nl = b_last - b_first + 1
     M = np.full(nl, -np.inf)  # per line: running max of (corner height + t_low * D[r'])
-    ring = np.full((near, nl), -np.inf)  # the last ``near`` rows wait before joining M
+    ring = np.full((near, nl), -np.inf)  # rows that wait before joining M (near > 1)
     for r in range(rows):
         slot = r % near
-        if r >= near:
+        if near > 1 and r >= near:
             for L in range(nl):
                 w = ring[slot, L]
                 if w > M[L]:
@@ -303,21 +305,30 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, out):
         lim0 = t_low * D[r]
         for c in range(cols):
             v = z[r, c]
-            out[r, c] = M[c - base] <= v + lim0  # False for NaN
-        # this row's segment (rows r - 1 .. r) of every line
-        for L in range(nl):
-            ring[slot, L] = -np.inf
+            lim = v + lim0
+            out[r, c] = M[c - base] <= lim - 1e-12 * abs(lim)  # False for NaN
         if r == 0:
             continue
+        # this row's segment (rows r - 1 .. r) of the lines over the raster (q = k + 2 in
+        # 0 .. cols + 1; the others hold no surface)
         dk = Fi[r - 1] - Fi[r]
         wD = t_low * D[r]
-        for L in range(nl):
-            q = b_first + L + Fi[r] + 2
+        sh = b_first + Fi[r] + 2  # q of line index L is L + sh
+        lo = max(0, min(-sh, -sh - dk))
+        hi = min(nl, max(cols + 2 - sh, cols + 2 - sh - dk))
+        if near > 1:
+            for L in range(nl):
+                ring[slot, L] = -np.inf
+        for L in range(lo, hi):
+            q = L + sh
             e = E[r, q] if 0 <= q < cols + 2 else -np.inf
             q2 = q + dk
             if dk != 0 and 0 <= q2 < cols + 2:
                 e2 = E[r, q2]
                 if e2 > e:
                     e = e2
-            if e > -np.inf:
-                ring[slot, L] = e + wD
+            w = e + wD
+            if near > 1:
+                ring[slot, L] = w
+            elif w > M[L]:
+                M[L] = w

@@ -1,0 +1,157 @@
+"""The bounded exact trace (block skipping, the lit proof, the ceiling) against the plain trace.
+
+The plain oracle is :func:`exact_horizon` (per-row directions, no pyramid, no
+classification, no ceiling) over the whole raster. The bounded trace only
+changes *which work* is done, so every intensity must be identical and
+every horizon equal (below the floor, both are the floor; above the ceiling
+only "above" matters).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import demshade
+from demshade.kernels.intensity import count_lit_rays
+from demshade.kernels.raymarch import exact_horizon, exact_horizon_uniform, max_pyramid
+from demshade.kernels.sweep import sweep_lit
+from demshade.paths import march_directions, plan_sweep
+from demshade.shader import ShadowModel
+from demshade.sun import Sun
+from demshade.tiling import Tile
+
+from conftest import rough_terrain
+
+
+def spiky(rows, cols, seed):
+    """Rough terrain with towers, a cliff and nodata holes: every kind of shadow."""
+    z = rough_terrain(rows, cols, seed=seed, relief=400.0)
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        r, c = rng.integers(0, rows), rng.integers(0, cols)
+        z[r, c] += rng.uniform(50, 400)  # one-cell towers
+    z[:, cols // 3:] += 120.0  # a cliff
+    z[rows // 2:rows // 2 + 3, 5:9] = np.nan
+    return z
+
+
+def oracle_horizon(z, cell, az, t_floor, curv=0.0, maxsearch=math.inf):
+    rows, cols = z.shape
+    vr, vc, mg = march_directions(np.full(rows, cell[0]), np.full(rows, cell[1]), az)
+    out = np.empty(z.shape)
+    exact_horizon(z, vr, vc, mg, maxsearch, float(np.nanmax(z)), curv, t_floor, 0, rows, 0,
+                  cols, out)
+    return out
+
+
+@pytest.mark.parametrize("az", [0.0, 45.0, 90.0, 137.3, 200.0, 271.0, 315.0])
+@pytest.mark.parametrize("alt", [1.0, 8.0, 30.0, 70.0])
+def test_bounded_exact_counts_what_the_plain_trace_counts(az, alt):
+    z = spiky(70, 90, seed=int(az + alt))
+    cell = (30.0, 30.0)
+    sun = Sun(az, alt)
+    rays = 10
+    groups = sun.ray_groups(rays)
+    low = math.tan(math.radians(sun.lowest_lit_altitude(rays)))
+    counts = np.zeros(z.shape)
+    for g in groups:
+        count_lit_rays(oracle_horizon(z, cell, g.azimuth, low), g.tan_alt, counts)
+    want = (counts / rays).astype(np.float32)
+    want[np.isnan(z)] = np.nan
+    for tile in (None, 32):  # one tile, and tiles whose edges cut blocks and paths
+        got = demshade.shade(z, cellsize=cell, azimuth=az, altitude=alt, rays=rays,
+                             method="exact", tile_size=tile, curvature=False)
+        np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("az", [20.0, 160.0, 250.0])
+def test_bounded_horizons_equal_the_plain_trace(az):
+    """The true horizon (sky view: no ceiling, floor 0), with curvature and a search limit."""
+    z = spiky(64, 80, seed=7)
+    cell = (25.0, 40.0)
+    for curv, maxsearch in ((0.0, math.inf), (6.8e-8, math.inf), (0.0, 17.0)):
+        model = ShadowModel([Sun(az, 45.0)], np.full(64, cell[0]), np.full(64, cell[1]), 80,
+                            float(np.nanmax(z)), method="exact", maxsearch=maxsearch,
+                            curv=curv, horizon_floor=0.0)
+        tile = Tile(0, (0, 64, 0, 80), (0, 64, 0, 80), (0, 0, 0, 0))
+        got = model.horizon(z, tile, az)
+        want = oracle_horizon(z, cell, az, 0.0, curv, maxsearch)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_ceiling_reports_every_hidden_cell_above_it():
+    z = spiky(60, 60, seed=3)
+    cell = (30.0, 30.0)
+    az, ceil = 300.0, math.tan(math.radians(12.0))
+    model = ShadowModel([Sun(az, 10.0)], np.full(60, 30.0), np.full(60, 30.0), 60,
+                        float(np.nanmax(z)), method="exact")
+    tile = Tile(0, (0, 60, 0, 60), (0, 60, 0, 60), (0, 0, 0, 0))
+    got = model.horizon(z, tile, az, ceil)
+    want = oracle_horizon(z, cell, az, model.tan_low)
+    above = want > ceil
+    assert above.any() and (~above & ~np.isnan(z)).any()
+    assert np.all(got[above] > ceil)
+    np.testing.assert_allclose(got[~above], want[~above], rtol=1e-12, atol=1e-12)
+
+
+def test_block_skipping_changes_no_horizon_only_the_work():
+    z = spiky(90, 70, seed=5)
+    rows, cols = z.shape
+    vr, vc, mg = march_directions(np.full(rows, 30.0), np.full(rows, 30.0), 123.0)
+    pyr = max_pyramid(z)
+    none = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 0)
+    every = np.zeros((0, 0), dtype=np.bool_)
+    outs = []
+    for p in (pyr, none):
+        out = np.empty(z.shape)
+        exact_horizon_uniform(z, vr[0], vc[0], mg[0], math.inf, float(np.nanmax(z)), 0.0, 0.0,
+                              math.inf, *p, every, 0, rows, 0, cols, out)
+        outs.append(out)
+    np.testing.assert_array_equal(outs[0], outs[1])
+
+
+@given(rows=st.integers(1, 40), cols=st.integers(1, 40), seed=st.integers(0, 10_000))
+@settings(max_examples=40, deadline=None)
+def test_max_pyramid_bounds_every_block(rows, cols, seed):
+    rng = np.random.default_rng(seed)
+    z = rng.normal(size=(rows, cols)) * 100
+    z[rng.random(z.shape) < 0.1] = np.nan
+    pyr, off, width, levels = max_pyramid(z)
+    for k in range(1, levels + 1):
+        B = 1 << k
+        for I in range(((rows - 1) >> k) + 1):
+            for J in range(((cols - 1) >> k) + 1):
+                # corners of the patches with origins in the block (clamped at the edges)
+                blk = z[I * B:min(I * B + B + 1, rows), J * B:min(J * B + B + 1, cols)]
+                want = np.nanmax(blk) if np.isfinite(blk).any() else -np.inf
+                assert pyr[off[k] + I * width[k] + J] == want
+    assert ((rows - 1) >> levels) == 0 and ((cols - 1) >> levels) == 0
+
+
+@given(seed=st.integers(0, 10_000), az=st.floats(0, 359.9), alt=st.floats(0.5, 60),
+       near=st.integers(1, 3))
+@settings(max_examples=40, deadline=None)
+def test_sweep_lit_only_marks_cells_whose_far_field_stays_under_the_line(seed, az, alt, near):
+    """A marked cell's horizon is its near field's (or under the line): the proof holds."""
+    rng = np.random.default_rng(seed)
+    rows, cols = int(rng.integers(2, 40)), int(rng.integers(2, 40))
+    z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(1, 500)))
+    z[rng.random(z.shape) < 0.05] = np.nan
+    dx = np.full(rows, 30.0)
+    g = plan_sweep(dx, dx, az, cols)
+    t_low = math.tan(math.radians(alt))
+    zo = np.ascontiguousarray(g.orient(z))
+    lit_o = np.empty(zo.shape, dtype=np.bool_)
+    sweep_lit(zo, g.Fi, g.Ff, g.D, t_low, near, lit_o)
+    lit = np.empty(z.shape, dtype=np.bool_)
+    g.orient(lit)[...] = lit_o
+    full = oracle_horizon(z, (30.0, 30.0), az, t_low)
+    vr, vc, mg = march_directions(dx, dx, az)
+    v = abs(vc[0]) if g.transpose else abs(vr[0])
+    near_h = np.empty(z.shape)
+    exact_horizon(z, vr, vc, mg, near / max(v, 1e-12), float(np.nanmax(z)), 0.0, t_low, 0,
+                  rows, 0, cols, near_h)
+    assert not lit[np.isnan(z)].any()
+    np.testing.assert_allclose(full[lit], near_h[lit], rtol=1e-12, atol=1e-12)
