@@ -20,12 +20,17 @@ BASE_MB = 220.0
 DEFAULT_MEMORY_MB = 1200.0
 
 #: Quality presets: the method and, for the sweep, how many rows next to each
-#: cell are traced exactly (see README "Accuracy" for what each costs and errs).
+#: cell are traced exactly and how many passes it makes (see README "Accuracy" for
+#: what each costs and errs). ``default`` is the exact trace (bounded: it only traces
+#: what the scene needs); ``exact`` is kept as its alias. With unlimited reach,
+#: ``draft`` lets planning run the exact trace instead when that is estimated cheaper.
 QUALITY = {
     "draft": {"method": "sweep", "near": 4, "passes": 1},
-    "default": {"method": "sweep", "near": 8, "passes": 4},
+    "default": {"method": "exact", "near": 8, "passes": 4},
     "exact": {"method": "exact", "near": 8, "passes": 4},
 }
+#: Presets whose method planning may change (see ``planning.plan_sized``).
+AUTO_PRESETS = ("draft",)
 #: Default march step in grid units (see README: step convergence).
 DEFAULT_STEP = 0.05
 #: Standard coefficient of atmospheric refraction, and the Earth's mean radius (m).
@@ -51,8 +56,8 @@ class Options:
     lambert: bool = False
     horizon_floor: float | None = None
     memory_mb: float = DEFAULT_MEMORY_MB
-    #: the method came from a sweep preset: planning may pick the exact trace instead when the
-    #: scene's reach makes it cheaper (it is also exact)
+    #: the method came from an automatic preset: planning may pick the other of exact trace
+    #: and sweep when the scene's reach makes it cheaper (see ``planning.plan_sized``)
     auto_method: bool = False
 
     @property
@@ -110,7 +115,7 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
         if not (isinstance(maxsearch, (int, float, np.integer, np.floating)) and maxsearch > 0):
             raise InputError(f"maxsearch must be a positive number of cells, got {maxsearch}")
     ms = math.inf if maxsearch is None else float(maxsearch)
-    auto = method is None and preset["method"] == "sweep" and math.isinf(ms)
+    auto = method is None and quality in AUTO_PRESETS and math.isinf(ms)
     if method is None:
         method = preset["method"]
         if method == "sweep" and math.isfinite(ms):

@@ -98,43 +98,52 @@ def plan_sized(shape, cells, opts, stats):
 
     ``stats(tile_size)`` returns the highest elevation and the lowest of each
     core window (metres). The sweep's tiles grow to twice the halo when that
-    fits in ``opts.memory_mb``; any plan whose estimated peak exceeds it is
-    re-planned with smaller tiles, then fewer workers (see :func:`estimate`).
+    fits in ``opts.memory_mb``. With an automatic preset (``opts.auto_method``)
+    both the exact trace and the sweep are planned and the cheaper estimate
+    runs. Any plan whose estimated peak
+    exceeds the memory limit is re-planned with smaller tiles, then fewer
+    workers (see :func:`estimate`).
     """
     asked = opts.tile_size
     cache = {}
 
-    def planned(size):
-        if size not in cache:
+    def planned(method, size):
+        if (method, size) not in cache:
+            opts.method = method
             opts.tile_size = size
             zmax, minima = stats(size)
-            cache[size] = make_plan(shape, cells, opts, zmax, minima)
-        return cache[size]
+            cache[method, size] = make_plan(shape, cells, opts, zmax, minima)
+        opts.method = method
+        return cache[method, size]
 
-    model, tiles, reach, note = planned(asked)
-    size = asked
-    if opts.method == "sweep":
-        grown = sweep_tile_size(asked, tiles, shape)
-        g_model, g_tiles = planned(grown)[:2]
-        if grown != asked and estimate(g_model, g_tiles, opts)[0] <= opts.memory_mb:
-            size = grown
-            model, tiles, reach, note = planned(size)
-            note += f"; sweep tiles enlarged to {size} cells (twice the halo)"
-    if opts.method == "sweep" and opts.auto_method:
-        # a short reach (a high sun, low relief) makes the exact trace cheaper than the sweep;
-        # halos do not depend on the method, so the exact cost comes from the first plan
-        sweep_s = estimate(model, tiles, opts)[1]
-        exact_s = _exact_seconds(planned(asked)[0], planned(asked)[1], opts)
-        if exact_s < sweep_s:
-            opts.method = "exact"
-            cache.clear()
-            size = asked
-            model, tiles, reach, note = planned(asked)
-            note += (f"; exact trace chosen: cheaper than the sweep for this reach (about "
-                     f"{exact_s:.2g} s against {sweep_s:.2g} s)")
+    def sized(method):
+        """(size, plan) for one method: the sweep's tiles grow to twice the halo."""
+        plan = planned(method, asked)
+        if method != "sweep":
+            return asked, plan
+        grown = sweep_tile_size(asked, plan[1], shape)
+        g = planned(method, grown)
+        if grown != asked and estimate(g[0], g[1], opts)[0] <= opts.memory_mb:
+            note = g[3] + f"; sweep tiles enlarged to {grown} cells (twice the halo)"
+            return grown, (g[0], g[1], g[2], note)
+        return asked, plan
+
+    first = opts.method
+    size, (model, tiles, reach, note) = sized(first)
+    if opts.auto_method and first in ("exact", "sweep"):
+        other = "sweep" if first == "exact" else "exact"
+        o_size, o_plan = sized(other)
+        mine_s = estimate(model, tiles, opts)[1]
+        other_s = estimate(o_plan[0], o_plan[1], opts)[1]
+        if other_s < mine_s:
+            size, (model, tiles, reach, note) = o_size, o_plan
+            names = {"exact": "exact trace", "sweep": "sweep"}
+            note += (f"; {names[other]} chosen: cheaper than the {names[first]} for this reach "
+                     f"(about {other_s:.2g} s against {mine_s:.2g} s)")
+        opts.method = model.method
     while estimate(model, tiles, opts)[0] > opts.memory_mb and size > MIN_TILE:
         size = max(MIN_TILE, size // 2)
-        model, tiles, reach, note = planned(size)
+        model, tiles, reach, note = planned(model.method, size)
         note += f"; tiles of {size} cells to stay within --memory-limit {opts.memory_mb:g} MB"
     while estimate(model, tiles, opts)[0] > opts.memory_mb and opts.workers > 1:
         opts.workers -= 1
@@ -147,6 +156,7 @@ def plan_sized(shape, cells, opts, stats):
                          "raise --memory-limit, or bound the reach with --maxsearch and "
                          "--method exact")
     opts.tile_size = size
+    opts.method = model.method
     return model, tiles, reach, note
 
 
@@ -160,7 +170,10 @@ def tile_bytes(model, tile) -> float:
     method holds the float64 window and, per azimuth, a float64 horizon of
     the core, plus the float64 sum and float32 result. The sweep adds its
     oriented copy of the window, the running maximum, the re-oriented result
-    and one buffer per thread of the tile: ``8 R (4 + inner)`` in all.
+    and one buffer per thread of the tile: ``8 R (4 + inner)`` in all. The
+    bounded exact trace adds the oriented copy and the corner maxima of
+    :func:`~demshade.kernels.sweep.sweep_lit`, two masks and the pyramid,
+    about ``20.7 R``.
     """
     r0, r1, c0, c1 = tile.read
     read = (r1 - r0) * (c1 - c0)
@@ -170,31 +183,23 @@ def tile_bytes(model, tile) -> float:
     b = 8.0 * read + core * (8.0 * naz + 12.0)
     if model.method == "sweep":
         b += 8.0 * read * (3 + model.inner)
+    elif model.method == "exact" and model.bounded:
+        # the oriented copy and corner maxima of sweep_lit, its two masks, the pyramid
+        b += read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0)
     return b
-
-
-def _exact_ns_per_cell(mean_reach: float) -> float:
-    # bench (fractal 2000^2, 2 threads, sun 315 at 60..3 deg): about 40 ns plus 3.6 ns per
-    # cell of mean reach; patches wholly under the horizon line are skipped
-    return 40.0 + 3.6 * mean_reach
-
-
-def _exact_seconds(model, tiles, opts) -> float:
-    naz = max(1, len(model.azimuths))
-    core = sum((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in tiles)
-    mean_reach = max(1.0, 0.5 * model.reach_cells)
-    return core * _exact_ns_per_cell(mean_reach) * naz * 1e-9 * 2.0 / max(
-        1, min(opts.workers, 2 * len(tiles)))
 
 
 def estimate(model, tiles, opts) -> tuple[float, float]:
     """``(peak MB, seconds)`` expected for a plan on a machine like the bench's.
 
     Peak = :data:`BASE_MB` + the largest tiles that can be in flight at once.
-    Time per cell (2 cores, bench/speed.py): sweep ``10 + 63 * passes`` ns per
-    read cell and azimuth; exact ``40 + 3.6 * mean reach`` ns; march 5.4 ns per
-    step (and per ray for the reference); local 20 ns. An estimate: terrain
-    and hardware change it by a factor of two either way.
+    Time per cell (2 cores, bench/speed.py and the real DEMs of
+    bench/accuracy.py): sweep ``10 + 63 * passes`` ns per read cell and
+    azimuth; the bounded exact trace (uniform grids) ``30 + 0.13 * reach`` ns per
+    core cell plus 10 ns per read cell, the plain one (other grids) ``40 + 3.6 *
+    mean reach`` ns, with the reach in cells; march 5.4 ns per step (and per ray
+    for the reference); local 20 ns. An estimate: terrain and hardware change
+    it by a factor of two either way.
     """
     conc = max(1, min(opts.workers, len(tiles)))
     sizes = sorted((tile_bytes(model, t) for t in tiles), reverse=True)
@@ -205,8 +210,10 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
     mean_reach = max(1.0, 0.5 * model.reach_cells)
     if model.method == "sweep":
         ns = read * (10.0 + 63.0 * model.passes) * naz
+    elif model.method == "exact" and model.bounded:
+        ns = (core * (30.0 + 0.13 * model.reach_cells) + read * 10.0) * naz
     elif model.method == "exact":
-        ns = core * _exact_ns_per_cell(mean_reach) * naz
+        ns = core * (40.0 + 3.6 * mean_reach) * naz
     elif model.method == "local":
         ns = core * 20.0 * len(model.lights)
     else:

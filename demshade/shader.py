@@ -163,6 +163,11 @@ class ShadowModel:
             return math.inf  # the part of the disc past the zenith: keep the whole horizon
         return math.tan(math.radians(sun.top))
 
+    @property
+    def bounded(self) -> bool:
+        """The exact method runs as the bounded trace (uniform grids; see :meth:`_bounded`)."""
+        return self.method == "exact" and self._uniform
+
     # -- horizons -----------------------------------------------------------------
     def horizon(self, z: np.ndarray, tile: Tile, az: float, ceil: float = math.inf,
                 pyramid: list | None = None) -> np.ndarray:
@@ -184,7 +189,7 @@ class ShadowModel:
                           r0, r1, c0, c1, out)
             return out
         if self.method == "exact":
-            if self._uniform:
+            if self.bounded:
                 self._bounded(z, tile, az, vr, vc, mg, out, ceil, pyramid)
             else:
                 self._exact(z, vr, vc, mg, self.maxsearch, tile, out, ceil, pyramid)

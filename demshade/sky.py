@@ -60,6 +60,10 @@ def _options(directions, maxsearch, quality, method, weighting, **kw):
     azimuths = sky_azimuths(directions)
     # each azimuth is a light high enough to be lit: only its horizon is used
     lights = [(az, 45.0) for az in azimuths]
+    if method is None and maxsearch is None and quality != "exact":
+        # whole horizons in every direction, unlimited reach: the sweep's case (the exact
+        # trace's bounds prune nothing when the whole horizon is wanted)
+        method = "sweep"
     opts = dict(lights=lights, sun_diameter=0.0, rays=None, maxsearch=maxsearch,
                 quality=quality, method=method, horizon_floor=0.0, **kw)
     return opts, azimuths

@@ -251,8 +251,8 @@ def test_no_crs_warns(runner, tmp_path):
 OPTION_CASES = [
     (["--sun-diameter", "3"], dict(sun_diameter=3.0)),
     (["--analytic", "--method", "exact"], dict(rays=None, method="exact")),
-    (["--quality", "draft"], dict(quality="draft")),
-    (["--quality", "exact"], dict(quality="exact")),
+    (["--quality", "draft", "--method", "sweep"], dict(quality="draft", method="sweep")),
+    (["--method", "sweep"], dict(method="sweep")),
     (["--method", "reference", "--step", "0.5"], dict(method="reference", step=0.5)),
     (["--method", "march", "--step", "0.3"], dict(method="march", step=0.3)),
     (["--method", "exact", "--maxsearch", "4"], dict(method="exact", maxsearch=4)),
@@ -282,6 +282,19 @@ def test_every_shading_option_reaches_the_api(runner, tmp_path, args, kwargs):
     if "curvature" not in kwargs:
         default = demshade.shade(z, cellsize=cell, azimuth=250, altitude=8)
         assert not np.array_equal(got, default, equal_nan=True)
+
+
+def test_quality_exact_is_the_default(runner, tmp_path):
+    src = shared("storml_elev_nodata.tif")
+    outs = []
+    for extra in ([], ["--quality", "exact"], ["--method", "exact"]):
+        out = tmp_path / f"o{len(outs)}.tif"
+        assert runner.invoke(cli, ["shade", src, "-e", "8", "-q", "-o", str(out)] + extra
+                             ).exit_code == 0
+        with rasterio.open(out) as ds:
+            outs.append(ds.read(1))
+    np.testing.assert_array_equal(outs[0], outs[1])
+    np.testing.assert_array_equal(outs[0], outs[2])
 
 
 def test_quiet_silences_warnings(runner, tmp_path):

@@ -55,8 +55,9 @@ def test_sweep_matches_exact_on_real_like_terrain(az):
 @pytest.mark.parametrize("name", ["jacksboro_srtm3.tif", "storml_elev_nodata.tif",
                                   "topobathy_merc.tif"])
 @pytest.mark.parametrize("alt", [5, 20])
-def test_default_preset_within_one_ray_level_on_real_dems(name, alt):
-    """The README's promise: >= 99.9 % of cells within 0.1 of the exact trace."""
+def test_sweep_within_one_ray_level_on_real_dems(name, alt):
+    """The README's promise for ``--method sweep``: >= 99.9 % of cells within 0.1 of the exact
+    trace (the default preset *is* the exact trace)."""
     from demshade import io
     from demshade.grid import cell_sizes
     with io.open_dem(shared(name)) as dem:
@@ -65,7 +66,7 @@ def test_default_preset_within_one_ray_level_on_real_dems(name, alt):
     for az in (100, 200, 315):
         kw = dict(cellsize=cells, azimuth=az, altitude=alt, rays=10)
         ex = demshade.shade(z, method="exact", **kw)
-        # the default preset's sweep itself (high suns may plan the exact trace instead)
+        # the 4-pass sweep (``--method sweep``; draft may plan it for low suns)
         d = demshade.shade(z, quality="default", method="sweep", **kw)
         ok = ~np.isnan(ex)
         assert (np.abs(ex - d)[ok] <= 0.1 + 1e-6).mean() >= 0.999
@@ -90,15 +91,18 @@ def test_nodata_never_blocks_and_stays_nodata():
         assert np.all(s[~np.isnan(z)] == 1.0), m
 
 
-def test_default_preset_plans_exact_for_short_reaches_only(tmp_path):
+def test_draft_preset_plans_exact_for_short_reaches_only(tmp_path):
     """A high sun over gentle terrain: the exact trace is cheaper and is chosen; a low sun
-    over rough terrain keeps the sweep. Either way the result is within the preset's bound."""
+    over rough terrain keeps the sweep. The default preset is always the exact trace."""
     from conftest import write_tif
-    z = rough_terrain(300, 300, seed=9, relief=600.0).astype("float32")
+    z = rough_terrain(1200, 1200, seed=9, relief=900.0).astype("float32")
     src = write_tif(tmp_path / "d.tif", z)
-    high = demshade.shade_file(src, None, altitude=60, dry_run=True)
-    low = demshade.shade_file(src, None, altitude=3, dry_run=True)
+    high = demshade.shade_file(src, None, altitude=60, quality="draft", dry_run=True)
+    low = demshade.shade_file(src, None, altitude=2, quality="draft", dry_run=True)
     assert high.options["method"] == "exact" and "exact trace chosen" in " ".join(high.notes)
     assert low.options["method"] == "sweep"
     forced = demshade.shade_file(src, None, altitude=60, method="sweep", dry_run=True)
     assert forced.options["method"] == "sweep"
+    for alt in (2, 60):
+        assert demshade.shade_file(src, None, altitude=alt, dry_run=True).options["method"] \
+            == "exact"

@@ -59,7 +59,7 @@ def test_memory_limit_shrinks_tiles_and_keeps_the_result(tmp_path):
     # a low sun over 800 m of relief: the sweep would grow its tiles to the whole raster
     z = rough_terrain(900, 900, seed=5, relief=800.0).astype("float32")
     src = write_tif(tmp_path / "dem.tif", z)
-    kw = dict(altitude=4, quality="draft", workers=2)
+    kw = dict(altitude=4, quality="draft", method="sweep", workers=2)
     free = demshade.shade_file(src, str(tmp_path / "a.tif"), dry_run=True, **kw)
     limit = api.BASE_MB + 30.0
     tight = demshade.shade_file(src, str(tmp_path / "b.tif"), memory_limit=limit, **kw)

@@ -103,11 +103,20 @@ rays_opt = click.option("-r", "--rays", default=10, show_default=True, type=clic
 analytic_opt = click.option("--analytic", is_flag=True,
                             help="Exact fraction of the disc above the horizon instead of "
                                  "counted rays (not with --method reference).")
-quality_opt = click.option("--quality", type=click.Choice(["draft", "default", "exact"]),
-                           default="default", show_default=True,
-                           help="Speed/accuracy preset: draft and default use the sweep (or "
-                                "the exact trace where the scene's reach makes it cheaper), "
-                                "exact the exact trace (see README, Accuracy and speed).")
+
+
+def quality_option(text):
+    """``--quality`` with a command's own description of its presets."""
+    return click.option("--quality", type=click.Choice(["draft", "default", "exact"]),
+                        default="default", show_default=True,
+                        help=f"Speed/accuracy preset: {text} (see README, Accuracy and speed).")
+
+
+quality_opt = quality_option("default = the exact trace (it traces only what the scene needs; "
+                             "exact is the same), draft = a one-pass sweep, or the exact trace "
+                             "where the scene's reach makes that cheaper")
+sky_quality_opt = quality_option("draft = a one-pass sweep, default = a four-pass sweep, exact = "
+                                 "the exact trace")
 METHOD_HELP = {
     "reference": "one stepped march per ray (the oracle)",
     "march": "one stepped march per cell",

@@ -4,7 +4,7 @@ import click
 
 from .base import Command
 from .options import (band_opt, check_stdout, cog_opt, creation_opt, curvature_opt, dtype_opt,
-                      emit_json, json_opt, method_opt, output_opt, overwrite_opt, quality_opt,
+                      emit_json, json_opt, method_opt, output_opt, overwrite_opt, sky_quality_opt,
                       quicklook_opt, quiet_opt, tile_size_opt, verbose_opt, workers_opt,
                       zscale_opt)
 
@@ -19,7 +19,7 @@ from .options import (band_opt, check_stdout, cog_opt, creation_opt, curvature_o
               "cosine = diffuse light from a uniform sky on a horizontal surface.")
 @click.option("--maxsearch", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Search radius, cells (default: unlimited, with the O(n) sweep).")
-@quality_opt
+@sky_quality_opt
 @method_opt(("march", "exact", "sweep"))
 @zscale_opt
 @curvature_opt
