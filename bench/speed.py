@@ -12,6 +12,8 @@ measured here) shades the same DEM and sun from memory.
     python bench/speed.py --reference     # adds the per-ray march, maxsearch 100, 2000^2
     python bench/speed.py 10012 --lights 5  # the article's map with five lights
     python bench/speed.py 4000 --azimuth 200  # another sun azimuth (315 is the sweep's best case)
+    python bench/speed.py 4000 --altitude 5   # a lower sun (longer shadows)
+    python bench/speed.py 4000 --relief 6000  # rugged terrain: 4x the slopes, shadows at 30 deg
 """
 
 import json
@@ -59,7 +61,7 @@ if job["kind"] == "demshade":
     demshade.shade(np.zeros((64, 64)), cellsize=(30, 30), quality=job["quality"])  # warm the JIT cache
     t = time.perf_counter()
     kw = ({"lights": job["lights"]} if job.get("lights")
-          else {"azimuth": job.get("azimuth", 315), "altitude": 30})
+          else {"azimuth": job.get("azimuth", 315), "altitude": job.get("altitude", 30)})
     demshade.shade_file(job["src"], job["dst"], overwrite=True, quality=job["quality"],
                         rays=10, **kw)
     dt = time.perf_counter() - t
@@ -79,11 +81,13 @@ else:
     from insolation.shadows import shadows
     with rasterio.open(job["src"]) as ds:
         z = ds.read(1).astype(np.float64)
-    sv = insolf.normalvector(60.0, float(job.get("azimuth", 315)))  # zenith 60 = altitude 30
+    sv = insolf.normalvector(90.0 - float(job.get("altitude", 30)),
+                             float(job.get("azimuth", 315)))  # zenith = 90 - altitude
     shadows(np.zeros((64, 64)), 30.0, sv)  # warm the JIT
     t = time.perf_counter()
-    shadows(z, 30.0, sv)
+    lit = shadows(z, 30.0, sv)
     dt = time.perf_counter() - t
+    print(json.dumps({"shadowed": float(1.0 - lit.mean())}), file=sys.stderr)
 # VmHWM, not ru_maxrss: on Linux ru_maxrss survives exec and would report the forking
 # parent's high-water mark
 hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1]
@@ -96,37 +100,50 @@ def run(job):
                          text=True)
     if out.returncode != 0:
         return None, out.stderr.strip().splitlines()[-1] if out.stderr else "failed"
-    return json.loads(out.stdout.strip().splitlines()[-1]), None
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    for line in out.stderr.splitlines():
+        if line.startswith('{"shadowed"'):
+            res.update(json.loads(line))
+    return res, None
 
 
 #: five lights at five azimuths, as the background article's DC frames blend
 FIVE = [(315, 30), (255, 20), (15, 25), (135, 35), (200, 40)]
 
 
+def _take(argv, flag, default, kind=float):
+    """``(value, argv without the flag)``."""
+    if flag not in argv:
+        return default, argv
+    k = argv.index(flag)
+    return kind(argv[k + 1]), argv[:k] + argv[k + 2:]
+
+
 def main(argv):
-    az = float(argv[argv.index("--azimuth") + 1]) if "--azimuth" in argv else 315.0
-    if "--azimuth" in argv:
-        argv = argv[:argv.index("--azimuth")] + argv[argv.index("--azimuth") + 2:]
-    nl = int(argv[argv.index("--lights") + 1]) if "--lights" in argv else 1
-    if "--lights" in argv:
-        argv = argv[:argv.index("--lights")] + argv[argv.index("--lights") + 2:]
+    az, argv = _take(argv, "--azimuth", 315.0)
+    alt, argv = _take(argv, "--altitude", 30.0)
+    relief, argv = _take(argv, "--relief", 1500.0)
+    nl, argv = _take(argv, "--lights", 1, int)
     sizes = [int(a) for a in argv if a.isdigit()] or [1000, 2000, 4000]
     with_reference = "--reference" in argv
     lights = [list(x) for x in (FIVE * 4)[:nl]] if nl > 1 else None
     rows = []
+    ins_shadowed = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
             src = os.path.join(tmp, f"dem{n}.tif")
-            write_dem(src, fractal_dem(n))
-            ins, err = run({"kind": "insolation", "src": src, "azimuth": az})
+            write_dem(src, fractal_dem(n, relief=relief))
+            ins, err = run({"kind": "insolation", "src": src, "azimuth": az, "altitude": alt})
             for quality in ("draft", "default"):  # as planned: sweep, or exact where cheaper
                 res, err2 = run({"kind": "demshade", "quality": quality, "src": src,
                                  "dst": os.path.join(tmp, "out.tif"), "lights": lights,
-                                 "azimuth": az})
+                                 "azimuth": az, "altitude": alt})
                 label = f"demshade {quality} (soft, 10 rays" + (f", {nl} lights)" if lights
                                                                 else ")")
                 rows.append((n, label, res, ins))
             rows.append((n, "insolation shadows (hard)", ins, ins))
+            if ins and "shadowed" in ins:
+                ins_shadowed.append((n, ins["shadowed"]))
             if with_reference and n == 2000:
                 ref, _ = run({"kind": "reference", "src": src, "strip": 20})
                 rows.append((n, "reference per-ray march, maxsearch 100 (extrapolated)", ref, ins))
@@ -151,8 +168,12 @@ def main(argv):
     text = "\n".join(lines)
     print(text)
     (HERE / "results").mkdir(exist_ok=True)
+    if ins_shadowed:
+        text += ("\n\nshare of cells in hard shadow (insolation): "
+                 + ", ".join(f"{n}^2 {v:.1%}" for n, v in ins_shadowed))
     tag = ("_".join(map(str, sizes)) + (f"_lights{nl}" if nl > 1 else "")
-           + (f"_az{az:g}" if az != 315.0 else ""))
+           + (f"_az{az:g}" if az != 315.0 else "") + (f"_alt{alt:g}" if alt != 30.0 else "")
+           + (f"_relief{relief:g}" if relief != 1500.0 else ""))
     (HERE / "results" / f"speed_{tag}.md").write_text(text + "\n")
 
 

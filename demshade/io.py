@@ -25,8 +25,11 @@ from rasterio.windows import Window
 from .errors import InputError, OutputError
 from .grid import Grid
 
+#: GeoTIFF defaults. DEFLATE (readable everywhere) at level 1: measured on a shaded 10^7-cell
+#: scene, 3.7x faster to write than level 6 with the floating-point predictor, and smaller
+#: (intensities take few distinct values; integers still get PREDICTOR=2).
 DEFAULT_CREATION = {"tiled": "YES", "blockxsize": "256", "blockysize": "256",
-                    "compress": "DEFLATE", "bigtiff": "IF_SAFER"}
+                    "compress": "DEFLATE", "zlevel": "1", "bigtiff": "IF_SAFER"}
 DTYPES = ("float32", "uint8")
 UINT8_NODATA = 255
 
@@ -101,10 +104,15 @@ CACHE_MB = 64
 
 
 def bounded_cache():
-    """A rasterio environment with GDAL's block cache capped at :data:`CACHE_MB`."""
-    if "GDAL_CACHEMAX" in os.environ:
-        return contextlib.nullcontext()
-    return rasterio.Env(GDAL_CACHEMAX=CACHE_MB)
+    """A rasterio environment with GDAL's block cache capped at :data:`CACHE_MB` and
+    multi-threaded GeoTIFF decompression and compression (``GDAL_NUM_THREADS``), unless
+    the user set either in the environment."""
+    env = {}
+    if "GDAL_CACHEMAX" not in os.environ:
+        env["GDAL_CACHEMAX"] = CACHE_MB
+    if "GDAL_NUM_THREADS" not in os.environ:
+        env["GDAL_NUM_THREADS"] = "ALL_CPUS"
+    return rasterio.Env(**env)
 
 
 @contextlib.contextmanager
@@ -313,7 +321,8 @@ def output_profile(grid: Grid, dtype: str, nodata, creation: dict | None = None)
     prof = {"driver": "GTiff", "width": grid.shape[1], "height": grid.shape[0], "count": 1,
             "dtype": dtype, "crs": grid.crs, "transform": grid.transform, "nodata": nodata}
     prof.update(DEFAULT_CREATION)
-    prof["predictor"] = "3" if dtype == "float32" else "2"
+    if not np.issubdtype(dtype, np.floating):
+        prof["predictor"] = "2"
     if grid.shape[1] < 256 or grid.shape[0] < 256:
         # GDAL wants tiles no bigger than needed and a multiple of 16
         prof["blockxsize"] = str(max(16, min(256, 16 * math.ceil(grid.shape[1] / 16))))
