@@ -1,11 +1,12 @@
 """Accuracy and time of every method and preset against the exact trace.
 
 For each DEM in ../shared/data x sun altitude (5, 20, 45 deg) x azimuth
-(315, 100, 200 deg): shade with the exact per-patch trace (``method="exact"``,
-the step -> 0 limit of the reference march, see tests/test_kernels.py), then
-with each method / preset, and report time, max and mean absolute error, and
-the share of cells off by more than one ray level (0.1 at 10 rays). The
-stepped reference march is run on the small DEMs only (it is slow by design).
+(315, 100, 200 deg): shade with the plain exact per-patch trace of every cell
+(``method="exact"`` with ``shader.BOUNDED = False``: the step -> 0 limit of the
+reference march, see tests/test_kernels.py), then with each method / preset,
+and report time, max and mean absolute error, and the share of cells off by
+more than one ray level (0.1 at 10 rays). The stepped reference march is run
+on the small DEMs only (it is slow by design).
 
     python bench/accuracy.py            # prints and writes bench/results/accuracy.md
 """
@@ -17,7 +18,7 @@ import time
 import numpy as np
 
 import demshade
-from demshade import io
+from demshade import io, shader
 from demshade.grid import cell_sizes
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -32,9 +33,11 @@ CANDIDATES = [
     ("reference, step 0.25", dict(method="reference", step=0.25), True),
     ("reference, step 0.05 (default)", dict(method="reference", step=0.05), True),
     ("march, step 0.25", dict(method="march", step=0.25), False),
-    ("sweep, --quality draft", dict(quality="draft", method="sweep"), False),
-    ("sweep, --quality default", dict(quality="default", method="sweep"), False),
-    ("--quality default as planned (sweep or exact)", dict(quality="default"), False),
+    ("sweep, draft (--quality draft --method sweep: 1 pass)",
+     dict(quality="draft", method="sweep"), False),
+    ("sweep (--method sweep: 4 passes)", dict(quality="default", method="sweep"), False),
+    ("--quality draft as planned (sweep or exact)", dict(quality="draft"), False),
+    ("--quality default (the bounded exact trace)", dict(quality="default"), False),
     ("exact, analytic disc", dict(method="exact", rays=None), False),
 ]
 
@@ -51,11 +54,13 @@ def main():
         for alt in ALTS:
             for az in AZS:
                 base = dict(cellsize=cells, azimuth=az, altitude=alt, rays=10)
+                shader.BOUNDED = False
                 t0 = time.perf_counter()
                 ref = demshade.shade(z, method="exact", **base)
                 t_ref = time.perf_counter() - t0
+                shader.BOUNDED = True
                 ok = ~np.isnan(ref)
-                rows.append((name, alt, az, "exact (the reference)", t_ref, 0.0, 0.0, 0.0))
+                rows.append((name, alt, az, "exact, plain trace (the reference)", t_ref, 0.0, 0.0, 0.0))
                 for label, kw, slow in CANDIDATES:
                     if slow and z.size > SMALL:
                         continue
@@ -69,7 +74,7 @@ def main():
                 print(f"{name} alt {alt} az {az} done", file=sys.stderr, flush=True)
     out = ["| method | DEMs x scenes | total s | max abs err | mean abs err | worst % cells "
            "> 1 ray level | worst scene |", "|---|---|---|---|---|---|---|"]
-    for label in ["exact (the reference)"] + [c[0] for c in CANDIDATES]:
+    for label in ["exact, plain trace (the reference)"] + [c[0] for c in CANDIDATES]:
         sel = [r for r in rows if r[3] == label]
         if not sel:
             continue

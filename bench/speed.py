@@ -5,7 +5,9 @@ shades a tiled GeoTIFF file to a GeoTIFF (the CLI's path: windowed reads and
 writes), soft shadows with unlimited reach, 10 rays, sun at azimuth 315,
 altitude 30. In the same run, the ``insolation`` package's ``shadows``
 (Corripio's scanning-line algorithm in Numba, hard shadows, the fastest peer
-measured here) shades the same DEM and sun from memory.
+measured here) shades the same DEM and sun from memory; so does one more
+demshade row (``default``, an array in memory, reading not timed), the
+like-for-like comparison.
 
     python bench/speed.py                 # 1000, 2000, 4000
     python bench/speed.py 8000 10012      # bigger sizes
@@ -13,7 +15,9 @@ measured here) shades the same DEM and sun from memory.
     python bench/speed.py 10012 --lights 5  # the article's map with five lights
     python bench/speed.py 4000 --azimuth 200  # another sun azimuth (315 is the sweep's best case)
     python bench/speed.py 4000 --altitude 5   # a lower sun (longer shadows)
-    python bench/speed.py 4000 --relief 6000  # rugged terrain: 4x the slopes, shadows at 30 deg
+    python bench/speed.py 4000 --beta 1.6 --relief 4000  # rougher synthetic terrain
+    python bench/speed.py 4000 --mosaic exploradores_aster_dem.tif  # real mountains: a DEM
+                                          # of ../shared/data mirrored to n x n cells
 """
 
 import json
@@ -43,6 +47,25 @@ def fractal_dem(n, seed=0, relief=1500.0, beta=2.2):
     return z
 
 
+def mosaic_dem(name, n):
+    """A real DEM of ../shared/data mirrored (no seams) to ``n x n`` cells, metres, float32.
+    Voids are filled from their valid neighbours first, so both tools see the same surface."""
+    import rasterio
+    with rasterio.open(HERE.parent.parent / "shared" / "data" / name) as ds:
+        z = ds.read(1, masked=True).astype("float64").filled(np.nan)
+    while np.isnan(z).any():
+        p = np.pad(z, 1, mode="edge")
+        nb = np.stack([p[1 + dr:p.shape[0] - 1 + dr, 1 + dc:p.shape[1] - 1 + dc]
+                       for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
+        cnt = np.sum(~np.isnan(nb), axis=0)
+        fill = np.nansum(nb, axis=0) / np.maximum(cnt, 1)
+        z = np.where(np.isnan(z) & (cnt > 0), fill, z)
+    z = z.astype("float32")
+    while z.shape[0] < n or z.shape[1] < n:
+        z = np.block([[z, z[:, ::-1]], [z[::-1], z[::-1, ::-1]]])
+    return np.ascontiguousarray(z[:n, :n])
+
+
 def write_dem(path, z, res=30.0):
     import rasterio
     from rasterio.transform import from_origin
@@ -56,14 +79,28 @@ CHILD = r'''
 import json, sys, time, math
 import numpy as np
 job = json.loads(sys.argv[1])
+WARM = ({"lights": job["lights"]} if job.get("lights")
+        else {"azimuth": job.get("azimuth", 315), "altitude": job.get("altitude", 30)})
 if job["kind"] == "demshade":
-    import demshade
-    demshade.shade(np.zeros((64, 64)), cellsize=(30, 30), quality=job["quality"])  # warm the JIT cache
+    import rasterio, demshade
+    with rasterio.open(job["src"]) as ds:  # warm the JIT cache on a corner of this scene
+        demshade.shade(ds.read(1, window=((0, 256), (0, 256))).astype(float), cellsize=(30, 30),
+                       quality=job["quality"], **WARM)
     t = time.perf_counter()
     kw = ({"lights": job["lights"]} if job.get("lights")
           else {"azimuth": job.get("azimuth", 315), "altitude": job.get("altitude", 30)})
     demshade.shade_file(job["src"], job["dst"], overwrite=True, quality=job["quality"],
                         rays=10, **kw)
+    dt = time.perf_counter() - t
+elif job["kind"] == "memory":
+    import rasterio, demshade
+    with rasterio.open(job["src"]) as ds:
+        z = ds.read(1).astype(np.float64)
+    demshade.shade(z[:256, :256], cellsize=(30, 30), quality=job["quality"], **WARM)
+    kw = ({"lights": job["lights"]} if job.get("lights")
+          else {"azimuth": job.get("azimuth", 315), "altitude": job.get("altitude", 30)})
+    t = time.perf_counter()
+    demshade.shade(z, cellsize=(30, 30), quality=job["quality"], rays=10, **kw)
     dt = time.perf_counter() - t
 elif job["kind"] == "reference":
     import rasterio, demshade
@@ -123,6 +160,8 @@ def main(argv):
     az, argv = _take(argv, "--azimuth", 315.0)
     alt, argv = _take(argv, "--altitude", 30.0)
     relief, argv = _take(argv, "--relief", 1500.0)
+    beta, argv = _take(argv, "--beta", 2.2)  # spectral slope: lower = rougher
+    mosaic, argv = _take(argv, "--mosaic", None, str)
     nl, argv = _take(argv, "--lights", 1, int)
     sizes = [int(a) for a in argv if a.isdigit()] or [1000, 2000, 4000]
     with_reference = "--reference" in argv
@@ -132,7 +171,8 @@ def main(argv):
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
             src = os.path.join(tmp, f"dem{n}.tif")
-            write_dem(src, fractal_dem(n, relief=relief))
+            write_dem(src, mosaic_dem(mosaic, n) if mosaic
+                      else fractal_dem(n, relief=relief, beta=beta))
             ins, err = run({"kind": "insolation", "src": src, "azimuth": az, "altitude": alt})
             for quality in ("draft", "default"):  # as planned: sweep, or exact where cheaper
                 res, err2 = run({"kind": "demshade", "quality": quality, "src": src,
@@ -141,6 +181,10 @@ def main(argv):
                 label = f"demshade {quality} (soft, 10 rays" + (f", {nl} lights)" if lights
                                                                 else ")")
                 rows.append((n, label, res, ins))
+            res, _ = run({"kind": "memory", "quality": "default", "src": src, "lights": lights,
+                          "azimuth": az, "altitude": alt})
+            rows.append((n, "demshade default, array in memory (as insolation is timed"
+                         + (f", {nl} lights)" if lights else ")"), res, ins))
             rows.append((n, "insolation shadows (hard)", ins, ins))
             if ins and "shadowed" in ins:
                 ins_shadowed.append((n, ins["shadowed"]))
@@ -166,14 +210,16 @@ def main(argv):
             x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
             lines.append(f"\ncost exponent of {label}: time ~ cells^{np.polyfit(x, y, 1)[0]:.2f}")
     text = "\n".join(lines)
-    print(text)
-    (HERE / "results").mkdir(exist_ok=True)
     if ins_shadowed:
         text += ("\n\nshare of cells in hard shadow (insolation): "
                  + ", ".join(f"{n}^2 {v:.1%}" for n, v in ins_shadowed))
+    print(text)
+    (HERE / "results").mkdir(exist_ok=True)
     tag = ("_".join(map(str, sizes)) + (f"_lights{nl}" if nl > 1 else "")
            + (f"_az{az:g}" if az != 315.0 else "") + (f"_alt{alt:g}" if alt != 30.0 else "")
-           + (f"_relief{relief:g}" if relief != 1500.0 else ""))
+           + (f"_relief{relief:g}" if relief != 1500.0 else "")
+           + (f"_beta{beta:g}" if beta != 2.2 else "")
+           + (f"_{mosaic.split('.')[0]}" if mosaic else ""))
     (HERE / "results" / f"speed_{tag}.md").write_text(text + "\n")
 
 

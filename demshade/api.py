@@ -133,7 +133,8 @@ def tiles_to_array(zm, tiles, compute, workers, progress=None) -> np.ndarray:
 
     def read(tile):
         r0, r1, c0, c1 = tile.read
-        return zm[r0:r1, c0:c1]
+        # a contiguous copy, as a file read gives: the kernels' loops are compiled for it
+        return np.ascontiguousarray(zm[r0:r1, c0:c1])
 
     def write(tile, data):
         r0, r1, c0, c1 = tile.core

@@ -46,11 +46,14 @@ from .sun import Light
 from .tiling import Tile
 
 METHODS = ("reference", "march", "exact", "sweep", "local")
+#: Run ``exact`` as the bounded trace where it applies. ``False`` gives the plain trace of
+#: every cell: the oracle that bench/accuracy.py and the tests compare the bounded one with.
+BOUNDED = True
 _EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
 _NO_PYRAMID = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 0)
 #: Rows toward the sun that the bounded exact trace traces for every cell before
 #: :func:`sweep_lit` bounds the rest.
-BOUND_NEAR = 1
+BOUND_NEAR = 2
 
 
 @dataclass
@@ -166,7 +169,7 @@ class ShadowModel:
     @property
     def bounded(self) -> bool:
         """The exact method runs as the bounded trace (uniform grids; see :meth:`_bounded`)."""
-        return self.method == "exact" and self._uniform
+        return BOUNDED and self.method == "exact" and self._uniform
 
     # -- horizons -----------------------------------------------------------------
     def horizon(self, z: np.ndarray, tile: Tile, az: float, ceil: float = math.inf,
@@ -278,7 +281,7 @@ class ShadowModel:
                                       self.zmax, self.curv, self.tan_low, ceil, *pyr,
                                       sel, a, b, c0, c1, o)
             else:
-                exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, a, b,
+                exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, ceil, a, b,
                               c0, c1, o)
 
         n = 4 * self.inner  # more bands than threads: the cost per row varies

@@ -41,8 +41,8 @@ def oracle_horizon(z, cell, az, t_floor, curv=0.0, maxsearch=math.inf):
     rows, cols = z.shape
     vr, vc, mg = march_directions(np.full(rows, cell[0]), np.full(rows, cell[1]), az)
     out = np.empty(z.shape)
-    exact_horizon(z, vr, vc, mg, maxsearch, float(np.nanmax(z)), curv, t_floor, 0, rows, 0,
-                  cols, out)
+    exact_horizon(z, vr, vc, mg, maxsearch, float(np.nanmax(z)), curv, t_floor, math.inf, 0,
+                  rows, 0, cols, out)
     return out
 
 
@@ -94,6 +94,29 @@ def test_ceiling_reports_every_hidden_cell_above_it():
     assert above.any() and (~above & ~np.isnan(z)).any()
     assert np.all(got[above] > ceil)
     np.testing.assert_allclose(got[~above], want[~above], rtol=1e-12, atol=1e-12)
+
+
+def test_geographic_grids_trace_every_cell_and_stop_at_the_ceiling():
+    """Cell sizes that change per row take the plain per-row trace: same counts as with no
+    ceiling at all."""
+    z = spiky(60, 70, seed=9)
+    dx = np.linspace(20.0, 26.0, 60)  # metres per cell east-west shrink with latitude
+    dy = np.full(60, 30.0)
+    got = demshade.shade(z, cellsize=(dx, dy), azimuth=240, altitude=6, rays=10,
+                         method="exact", tile_size=32, curvature=False)
+    vr, vc, mg = march_directions(dx, dy, 240)
+    sun = Sun(240, 6)
+    low = math.tan(math.radians(sun.lowest_lit_altitude(10)))
+    h = np.empty(z.shape)
+    exact_horizon(z, vr, vc, mg, math.inf, float(np.nanmax(z)), 0.0, low, math.inf, 0, 60, 0,
+                  70, h)
+    counts = np.zeros(z.shape)
+    for g in sun.ray_groups(10):
+        count_lit_rays(h, g.tan_alt, counts)
+    want = (counts / 10).astype(np.float32)
+    want[np.isnan(z)] = np.nan
+    np.testing.assert_array_equal(got, want)
+    assert 0 < np.nanmean(got) < 1
 
 
 def test_block_skipping_changes_no_horizon_only_the_work():
@@ -151,7 +174,7 @@ def test_sweep_lit_only_marks_cells_whose_far_field_stays_under_the_line(seed, a
     vr, vc, mg = march_directions(dx, dx, az)
     v = abs(vc[0]) if g.transpose else abs(vr[0])
     near_h = np.empty(z.shape)
-    exact_horizon(z, vr, vc, mg, near / max(v, 1e-12), float(np.nanmax(z)), 0.0, t_low, 0,
-                  rows, 0, cols, near_h)
+    exact_horizon(z, vr, vc, mg, near / max(v, 1e-12), float(np.nanmax(z)), 0.0, t_low,
+                  math.inf, 0, rows, 0, cols, near_h)
     assert not lit[np.isnan(z)].any()
     np.testing.assert_allclose(full[lit], near_h[lit], rtol=1e-12, atol=1e-12)

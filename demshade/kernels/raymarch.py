@@ -286,7 +286,7 @@ def _below_tangent(z00, z01, z10, z11, z0, best, s_a):
 
 
 @njit(cache=True, nogil=True)
-def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, r0, r1, c0, c1, out):
+def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, t_ceil, r0, r1, c0, c1, out):
     """Exact horizon over the bilinear surface, one patch at a time (no step).
 
     The path from each cell toward the sun is traced through every bilinear
@@ -308,12 +308,13 @@ def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, r0, r1, c0, c1,
             if z0 != z0:
                 out[i - r0, j - c0] = np.nan
                 continue
-            out[i - r0, j - c0] = _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j,
+            out[i - r0, j - c0] = _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, t_ceil,
+                                             i, j,
                                              z0, rows, cols)
 
 
 @njit(cache=True, nogil=True)
-def _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j, z0, rows, cols):
+def _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, t_ceil, i, j, z0, rows, cols):
     head = zmax - z0
     best = t_floor
     dr = 0.0  # offsets from the cell, grid units
@@ -372,6 +373,8 @@ def _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, i, j, z0, rows, co
             if not _below_tangent(z00, z01, z10, z11, z0, best, s_a):
                 ok, best = _patch_best(z00, z01, z10, z11, u0, w0, ur, uc, 1.0 / m, s_a, s_b,
                                        z0, curv, best, not prev_ok)
+                if best > t_ceil:
+                    break  # the caller's lights are all hidden
         prev_ok = ok
         dr += L * ur
         dc += L * uc
@@ -416,20 +419,26 @@ def max_pyramid(z):
         width[k] = w
         total += h * w
     pyr = np.full(max(total, 1), -np.inf)
-    # level 1 straight from the corners: rows r..r+2 of the block's two patch rows
+    # level 1 straight from the corners: block (I, J) holds rows 2I..2I+2, columns 2J..2J+2
+    # (clamped); first the column triples of every row, then the row triples
     w1 = width[1]
+    C = np.empty((rows, w1))
     for r in range(rows):
-        rb = r >> 1
-        for c in range(cols):
-            v = z[r, c]
-            if v != v:
-                continue
-            # corner (r, c) belongs to the patches with origins r-1..r, c-1..c
-            for rr in range(max(r - 1, 0) >> 1, rb + 1):
-                for cc in range(max(c - 1, 0) >> 1, (c >> 1) + 1):
-                    q = off[1] + rr * w1 + cc
-                    if v > pyr[q]:
-                        pyr[q] = v
+        for J in range(w1):
+            m = -np.inf
+            for c in range(2 * J, min(2 * J + 3, cols)):
+                v = z[r, c]
+                if v > m:  # False for NaN
+                    m = v
+            C[r, J] = m
+    h1 = ((rows - 1) >> 1) + 1
+    for I in range(h1):
+        base = off[1] + I * w1
+        for r in range(2 * I, min(2 * I + 3, rows)):
+            for J in range(w1):
+                v = C[r, J]
+                if v > pyr[base + J]:
+                    pyr[base + J] = v
     for k in range(2, levels + 1):
         hp = ((rows - 1) >> (k - 1)) + 1
         wp = width[k - 1]
