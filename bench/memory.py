@@ -134,7 +134,7 @@ def main():
     tag = "_".join(str(n) for n in args.sizes)
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / f"memory_{tag}.md").write_text(
-        f"`demshade shade` defaults (sun 315/30, sweep), memory limit {args.memory_limit}; "
+        f"`demshade shade` defaults (sun 315/30), memory limit {args.memory_limit}; "
         "VRT over 2000^2 LZW GeoTIFF tiles\n\n" + table + "\n")
 
 
