@@ -144,6 +144,11 @@ def tiles_to_array(zm, tiles, compute, workers, progress=None) -> np.ndarray:
     return out
 
 
+#: Block edge (cells) of the planning pass's per-window minima: tile sizes that are multiples
+#: of it are planned from one read of the DEM.
+STATS_BLOCK = 256
+
+
 def _nanmin(a):
     if a.size == 0 or np.all(np.isnan(a)):
         return math.nan
@@ -209,9 +214,10 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         else:
             znote = f"elevations x {opts.zscale:g} (--zscale)"
         has_nan = []
+        blocks = {}
 
-        def stats(size):
-            """Highest elevation and lowest per core window; notes whether any cell is nodata."""
+        def window_stats(size):
+            """Highest elevation and lowest per core window of ``size``: one read of the DEM."""
             zmax, minima = -math.inf, []
             for win in core_windows(grid.shape, size):
                 a = dem.read(win, opts.zscale)
@@ -223,6 +229,24 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
             if not np.isfinite(zmax):
                 raise InputError(f"{src}: every cell is nodata; nothing to shade")
             return zmax, minima
+
+        def stats(size):
+            """:func:`window_stats`; tile sizes that are multiples of :data:`STATS_BLOCK` share
+            one read (planning may try several: the sweep grows its tiles)."""
+            if size % STATS_BLOCK:
+                return window_stats(size)
+            if not blocks:
+                blocks["zmax"], mins = window_stats(STATS_BLOCK)
+                nr = -(-grid.shape[0] // STATS_BLOCK)
+                blocks["min"] = np.array(mins, dtype=float).reshape(nr, -1)
+            k = size // STATS_BLOCK
+            mins = blocks["min"]
+            minima = []
+            for r0, _, c0, _ in core_windows(grid.shape, size):
+                sub = mins[r0 // STATS_BLOCK:r0 // STATS_BLOCK + k,
+                           c0 // STATS_BLOCK:c0 // STATS_BLOCK + k]
+                minima.append(math.nan if np.all(np.isnan(sub)) else float(np.nanmin(sub)))
+            return blocks["zmax"], minima
 
         model, tiles, reach, note = plan_sized(grid.shape, cells, opts, stats)
         nodata, nd_note = rio_io.output_nodata(dtype, grid.nodata, any(has_nan))

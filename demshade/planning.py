@@ -90,7 +90,9 @@ def sweep_tile_size(tile_size: int, tiles, shape) -> int:
     halo = max(max(t.halo) for t in tiles)
     if halo <= tile_size // 2:
         return tile_size
-    return int(min(max(shape), 256 * math.ceil(2 * halo / 256)))
+    # multiples of 256 (the planning pass reads the DEM once for all of them); at most one
+    # tile over the whole raster
+    return int(256 * math.ceil(min(max(shape), 2 * halo) / 256))
 
 
 def plan_sized(shape, cells, opts, stats):
