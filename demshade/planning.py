@@ -197,9 +197,10 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
     Peak = :data:`BASE_MB` + the largest tiles that can be in flight at once.
     Time per cell (2 cores, bench/speed.py and the real DEMs of
     bench/accuracy.py): sweep ``10 + 63 * passes`` ns per read cell and
-    azimuth; the bounded exact trace (uniform grids) ``30 + 0.13 * reach`` ns per
-    core cell plus 10 ns per read cell, the plain one (other grids) ``40 + 3.6 *
-    mean reach`` ns, with the reach in cells; march 5.4 ns per step (and per ray
+    azimuth; the bounded exact trace on uniform grids ``30 + 0.13 * reach`` ns per
+    core cell plus 10 ns per read cell, the plain one ``40 + 3.6 * mean reach`` ns
+    (half that bounded, on grids whose cell size changes with the row), with the
+    reach in cells; march 5.4 ns per step (and per ray
     for the reference); local 20 ns. An estimate: terrain and hardware change
     it by a factor of two either way.
     """
@@ -212,10 +213,11 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
     mean_reach = max(1.0, 0.5 * model.reach_cells)
     if model.method == "sweep":
         ns = read * (10.0 + 63.0 * model.passes) * naz
-    elif model.method == "exact" and model.bounded:
+    elif model.method == "exact" and model.bounded and model.uniform:
         ns = (core * (30.0 + 0.13 * model.reach_cells) + read * 10.0) * naz
     elif model.method == "exact":
-        ns = core * (40.0 + 3.6 * mean_reach) * naz
+        # the per-row trace; bounded (the lit proof, no block skipping) it measured 0.27..0.56x
+        ns = core * (40.0 + 3.6 * mean_reach) * naz * (0.5 if model.bounded else 1.0)
     elif model.method == "local":
         ns = core * 20.0 * len(model.lights)
     else:

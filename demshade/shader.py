@@ -50,6 +50,13 @@ METHODS = ("reference", "march", "exact", "sweep", "local")
 #: every cell: the oracle that bench/accuracy.py and the tests compare the bounded one with.
 BOUNDED = True
 _EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
+#: Widest column margin (each side) that the lit proof takes for paths that bend away from
+#: their sweep line (grids whose cell size changes with the row).
+MAX_WIDE = 4
+
+
+def _wide(W: float) -> int:
+    return max(1, math.ceil(W)) if W > 0 else 1
 _NO_PYRAMID = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 0)
 #: Rows toward the sun that the bounded exact trace traces for every cell before
 #: :func:`sweep_lit` bounds the rest.
@@ -152,7 +159,7 @@ class ShadowModel:
         self._uniform = bool(np.all(self.dx_row == self.dx_row[0])
                              and np.all(self.dy_row == self.dy_row[0]))
         self._sweeps = {}
-        if self.method == "sweep" or (self.method == "exact" and self._uniform):
+        if self.method in ("sweep", "exact"):
             self._sweeps = {az: plan_sweep(self.dx_row, self.dy_row, az, self.ncols)
                             for az in self.azimuths}
 
@@ -167,9 +174,14 @@ class ShadowModel:
         return math.tan(math.radians(sun.top))
 
     @property
+    def uniform(self) -> bool:
+        """Every row has the same cell size (projected grids)."""
+        return self._uniform
+
+    @property
     def bounded(self) -> bool:
         """The exact method runs as the bounded trace (uniform grids; see :meth:`_bounded`)."""
-        return BOUNDED and self.method == "exact" and self._uniform
+        return BOUNDED and self.method == "exact"
 
     # -- horizons -----------------------------------------------------------------
     def horizon(self, z: np.ndarray, tile: Tile, az: float, ceil: float = math.inf,
@@ -249,16 +261,58 @@ class ShadowModel:
                     tile, out, ceil)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
-        zo = np.ascontiguousarray(g.orient(z))
-        lit = np.empty(zo.shape, dtype=np.bool_)
-        D = g.D[orr]
-        sweep_lit(zo, g.Fi[orr], g.Ff[orr], D - D[0], self.tan_low, BOUND_NEAR, lit)
-        full = np.empty(z.shape, dtype=np.bool_)
-        g.orient(full)[...] = lit
-        need = ~full[r0:r1, c0:c1]
-        need &= out <= ceil  # NaN cells drop out here
+        geom = self._lit_geometry(g, vr, vc, mg, orr)
+        if geom is None:
+            need = out <= ceil  # paths bend too far from the lines: trace every cell
+        else:
+            D, wide = geom
+            zo = np.ascontiguousarray(g.orient(z))
+            lit = np.empty(zo.shape, dtype=np.bool_)
+            sweep_lit(zo, g.Fi[orr], g.Ff[orr], D, self.tan_low, BOUND_NEAR, wide, lit)
+            full = np.empty(z.shape, dtype=np.bool_)
+            g.orient(full)[...] = lit
+            need = ~full[r0:r1, c0:c1]
+            need &= out <= ceil  # NaN cells drop out here
         if need.any():
             self._exact(z, vr, vc, mg, self.maxsearch, tile, out, ceil, pyramid, need)
+
+    def _lit_geometry(self, g, vr, vc, mg, orr):
+        """``(D, wide)`` for :func:`sweep_lit` over a read window, or None.
+
+        ``vr, vc, mg`` are the window's per-row directions. On uniform grids the
+        paths are exact translates of the sweep lines and ``D`` is their distance:
+        ``wide = 0``. Where the cell size changes with the row, a path's direction
+        at any point is interpolated between two rows' directions, so its advance
+        per row (or column) and its metres per row lie between those rows' values
+        (the ratio of two interpolations lies between the endpoint ratios). The
+        lines' advance does too (north-south suns), or is the central row's
+        (east-west suns), so a path strays from its line by at most ``W`` columns:
+        the total variation of the per-row advance, or the window's length times
+        its largest departure from the line's. ``wide = ceil(W)`` (at least 1)
+        more columns on each side cover it, up to :data:`MAX_WIDE` (beyond, the
+        proof would mark too few cells to pay: None); ``D`` then sums the smaller
+        metres per step of each pair of rows, a lower bound of any path's
+        distance.
+        """
+        n = orr.stop - orr.start
+        if self._uniform:
+            D = g.D[orr]
+            return D - D[0], 0
+        if g.transpose:
+            # oriented rows are raster columns; lines are straight with the central row's slope
+            adv = np.abs(vr / vc)  # raster rows per column at each raster row of the window
+            line = float(g.Fi[1] + g.Ff[1]) if g.Fi.size > 1 else 0.0
+            W = n * float(np.max(np.abs(adv - abs(line))))
+            step = float(np.min(mg / np.abs(vc)))
+            return (np.arange(n) * step, _wide(W)) if W < MAX_WIDE else None
+        adv = vc / vr  # columns per row along the path, at each raster row
+        per = mg / np.abs(vr)  # ground metres per row
+        if g.flip:
+            adv, per = adv[::-1], per[::-1]
+        W = float(np.sum(np.abs(np.diff(adv))))
+        if W >= MAX_WIDE:
+            return None
+        return np.concatenate([[0.0], np.cumsum(np.minimum(per[1:], per[:-1]))]), _wide(W)
 
     def _exact(self, z, vr, vc, mg, reach, tile, out, ceil, pyramid=None, need=None):
         """Exact trace over the core into ``out`` (only where ``need``, when given).
@@ -281,8 +335,9 @@ class ShadowModel:
                                       self.zmax, self.curv, self.tan_low, ceil, *pyr,
                                       sel, a, b, c0, c1, o)
             else:
-                exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, ceil, a, b,
-                              c0, c1, o)
+                sel = _EVERY if need is None else need[a - r0:b - r0]
+                exact_horizon(z, vr, vc, mg, reach, self.zmax, self.curv, self.tan_low, ceil, sel,
+                              a, b, c0, c1, o)
 
         n = 4 * self.inner  # more bands than threads: the cost per row varies
         if self.inner == 1 or r1 - r0 < n:

@@ -18,11 +18,14 @@ from demshade.kernels.intensity import count_lit_rays
 from demshade.kernels.raymarch import exact_horizon, exact_horizon_uniform, max_pyramid
 from demshade.kernels.sweep import sweep_lit
 from demshade.paths import march_directions, plan_sweep
+from demshade import shader
 from demshade.shader import ShadowModel
 from demshade.sun import Sun
 from demshade.tiling import Tile
 
-from conftest import rough_terrain
+from conftest import rough_terrain, shared
+
+EVERY = np.zeros((0, 0), dtype=np.bool_)  # exact_horizon's ``need``: every cell
 
 
 def spiky(rows, cols, seed):
@@ -41,8 +44,8 @@ def oracle_horizon(z, cell, az, t_floor, curv=0.0, maxsearch=math.inf):
     rows, cols = z.shape
     vr, vc, mg = march_directions(np.full(rows, cell[0]), np.full(rows, cell[1]), az)
     out = np.empty(z.shape)
-    exact_horizon(z, vr, vc, mg, maxsearch, float(np.nanmax(z)), curv, t_floor, math.inf, 0,
-                  rows, 0, cols, out)
+    exact_horizon(z, vr, vc, mg, maxsearch, float(np.nanmax(z)), curv, t_floor, math.inf, EVERY,
+                  0, rows, 0, cols, out)
     return out
 
 
@@ -108,8 +111,8 @@ def test_geographic_grids_trace_every_cell_and_stop_at_the_ceiling():
     sun = Sun(240, 6)
     low = math.tan(math.radians(sun.lowest_lit_altitude(10)))
     h = np.empty(z.shape)
-    exact_horizon(z, vr, vc, mg, math.inf, float(np.nanmax(z)), 0.0, low, math.inf, 0, 60, 0,
-                  70, h)
+    exact_horizon(z, vr, vc, mg, math.inf, float(np.nanmax(z)), 0.0, low, math.inf, EVERY, 0,
+                  60, 0, 70, h)
     counts = np.zeros(z.shape)
     for g in sun.ray_groups(10):
         count_lit_rays(h, g.tan_alt, counts)
@@ -167,7 +170,7 @@ def test_sweep_lit_only_marks_cells_whose_far_field_stays_under_the_line(seed, a
     t_low = math.tan(math.radians(alt))
     zo = np.ascontiguousarray(g.orient(z))
     lit_o = np.empty(zo.shape, dtype=np.bool_)
-    sweep_lit(zo, g.Fi, g.Ff, g.D, t_low, near, lit_o)
+    sweep_lit(zo, g.Fi, g.Ff, g.D, t_low, near, 0, lit_o)
     lit = np.empty(z.shape, dtype=np.bool_)
     g.orient(lit)[...] = lit_o
     full = oracle_horizon(z, (30.0, 30.0), az, t_low)
@@ -175,6 +178,49 @@ def test_sweep_lit_only_marks_cells_whose_far_field_stays_under_the_line(seed, a
     v = abs(vc[0]) if g.transpose else abs(vr[0])
     near_h = np.empty(z.shape)
     exact_horizon(z, vr, vc, mg, near / max(v, 1e-12), float(np.nanmax(z)), 0.0, t_low,
-                  math.inf, 0, rows, 0, cols, near_h)
+                  math.inf, EVERY, 0, rows, 0, cols, near_h)
     assert not lit[np.isnan(z)].any()
     np.testing.assert_allclose(full[lit], near_h[lit], rtol=1e-12, atol=1e-12)
+
+
+@given(seed=st.integers(0, 10_000), az=st.floats(0, 359.9), alt=st.floats(0.5, 50),
+       lat=st.floats(-80, 80), span=st.floats(0.01, 20))
+@settings(max_examples=30, deadline=None)
+def test_bounded_trace_on_geographic_grids_counts_what_the_plain_trace_counts(seed, az, alt,
+                                                                             lat, span):
+    """Cell sizes of a latitude band: east-west metres shrink with cos(latitude)."""
+    rng = np.random.default_rng(seed)
+    rows, cols = int(rng.integers(3, 50)), int(rng.integers(3, 50))
+    z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(10, 800)))
+    z[rng.random(z.shape) < 0.03] = np.nan
+    lats = np.radians(np.linspace(lat + span / 2, lat - span / 2, rows))
+    dx, dy = 90.0 * np.cos(lats), np.full(rows, 92.0)
+    kw = dict(cellsize=(dx, dy), azimuth=az, altitude=alt, rays=10, method="exact",
+              curvature=False)
+    got = demshade.shade(z, **kw)
+    shader.BOUNDED = False
+    try:
+        want = demshade.shade(z, **kw)
+    finally:
+        shader.BOUNDED = True
+    np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("name", ["jacksboro_srtm3.tif", "rmnp_dem.tif",
+                                  "exploradores_aster_dem.tif"])
+def test_bounded_trace_equals_the_plain_trace_on_real_dems(name):
+    from demshade import io
+    from demshade.grid import cell_sizes
+    with io.open_dem(shared(name)) as dem:
+        z = dem.read((0, dem.grid.shape[0], 0, dem.grid.shape[1]))
+        cells = cell_sizes(dem.grid)
+    for az, alt in ((315, 5), (100, 20), (200, 45), (265, 12)):
+        kw = dict(cellsize=cells, azimuth=az, altitude=alt, rays=10, method="exact",
+                  tile_size=128)
+        got = demshade.shade(z, **kw)
+        shader.BOUNDED = False
+        try:
+            want = demshade.shade(z, **kw)
+        finally:
+            shader.BOUNDED = True
+        np.testing.assert_array_equal(got, want)

@@ -30,7 +30,8 @@ def test_stepped_march_converges_to_the_exact_trace_from_below():
     for az in (10, 100, 230):
         vr, vc, mg = march_directions(dx, dy, az)
         ex = np.empty(z.shape)
-        exact_horizon(z, vr, vc, mg, math.inf, z.max(), 0.0, -1e9, math.inf, 0, 50, 0, 60, ex)
+        exact_horizon(z, vr, vc, mg, math.inf, z.max(), 0.0, -1e9, math.inf,
+                      np.zeros((0, 0), dtype=np.bool_), 0, 50, 0, 60, ex)
         errs = []
         for step in (0.2, 0.05, 0.01):
             mh = np.empty(z.shape)

@@ -286,7 +286,8 @@ def _below_tangent(z00, z01, z10, z11, z0, best, s_a):
 
 
 @njit(cache=True, nogil=True)
-def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, t_ceil, r0, r1, c0, c1, out):
+def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, t_ceil, need, r0, r1, c0, c1,
+                  out):
     """Exact horizon over the bilinear surface, one patch at a time (no step).
 
     The path from each cell toward the sun is traced through every bilinear
@@ -300,15 +301,24 @@ def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, t_ceil, r0, r1,
     :func:`march_horizon`; ``maxsearch`` is in grid units. Earth curvature
     (``curv``, see :func:`raymarch_shade`) lowers the surface by ``curv s^2``,
     which only changes the quadratic coefficient of each patch: still exact.
+    The trace stops once the horizon exceeds ``t_ceil``; ``need`` selects cells
+    as for :func:`exact_horizon_uniform`.
     """
     rows, cols = z.shape
+    masked = need.shape[0] > 0
     for i in range(r0, r1):
         for j in range(c0, c1):
+            best = t_floor
+            if masked:
+                if not need[i - r0, j - c0]:
+                    continue
+                if out[i - r0, j - c0] > best:
+                    best = out[i - r0, j - c0]
             z0 = z[i, j]
             if z0 != z0:
                 out[i - r0, j - c0] = np.nan
                 continue
-            out[i - r0, j - c0] = _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, t_ceil,
+            out[i - r0, j - c0] = _exact_one(z, vr, vc, mg, maxsearch, zmax, curv, best, t_ceil,
                                              i, j,
                                              z0, rows, cols)
 

@@ -242,42 +242,45 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
 
 
 @njit(cache=True, nogil=True)
-def sweep_lit(z, Fi, Ff, D, t_low, near, out):
+def sweep_lit(z, Fi, Ff, D, t_low, near, wide, out):
     """Cells whose far field certainly cannot rise above the tangent ``t_low``.
 
     ``z`` is oriented as for :func:`sweep_horizon` (sun toward row 0, lines
-    ``b + Fi[r] + Ff[r]``, ``D`` the ground distance of each row along a line).
-    The path of a cell lies, at every row, less than one column to the right of
-    the line at or left of it (paths are translates of the lines), so between
-    rows ``r' - 1`` and ``r'`` it only touches bilinear patches whose corners lie
-    in those two rows and in the line's columns ``k .. k + 2`` (``k .. k + 3`` where
-    the line steps a column); no point there is higher than the highest of those
-    corners, and none is nearer to the cell than row ``r'``. A cell in row ``r``
-    is marked (``out[r, c] = True``) when, for every ``r' <= r - near``, that
-    highest corner is at or under ``z[r, c] + t_low * (D[r] - D[r'])``: a running
-    maximum along each line, O(1) per cell. The rows ``r - near < r' <= r`` are the
-    caller's (the exact trace). Earth curvature only lowers the far field, so it
-    is left out (the test stays conservative). Nodata never blocks; rows past an
-    edge of the raster hold no surface.
+    ``b + Fi[r] + Ff[r]``). The path of a cell lies, at every row, less than one
+    column to the right of the line at or left of it (paths are translates of
+    the lines; on grids whose cell size changes with the row, within ``wide``
+    more columns on either side, see the caller), so between rows ``r' - 1`` and
+    ``r'`` it only touches bilinear patches whose corners lie in those two rows
+    and in the line's columns ``k - wide .. k + 2 + wide`` (one more where the
+    line steps a column); no point there is higher than the highest of those
+    corners. ``D[r]`` is a lower bound of the ground distance along a path from
+    row 0 to row ``r`` (differences are used), so no point there is nearer than
+    ``D[r] - D[r']``. A cell in row ``r`` is marked (``out[r, c] = True``) when,
+    for every ``r' <= r - near``, that highest corner is at or under
+    ``z[r, c] + t_low * (D[r] - D[r'])``: a running maximum along each line, O(1)
+    per cell. The rows ``r - near < r' <= r`` are the caller's (the exact
+    trace). Earth curvature only lowers the far field, so it is left out (the
+    test stays conservative), and a 1e-12 relative margin covers rounding.
+    Nodata never blocks; rows past an edge of the raster hold no surface.
     """
     rows, cols = z.shape
     out[:, :] = False
     if rows == 0 or cols == 0:
         return
-    # E[r, k + 2] = highest valid corner of rows r - 1, r and columns k .. k + 2
-    E = np.empty((rows, cols + 2))
-    zp = np.full(cols + 4, -np.inf)  # the row, nodata as -inf, two pads each side
-    H = np.full(cols + 2, -np.inf)
+    span = 3 + 2 * wide  # columns of a line's range in one row
+    nq = cols + span - 1  # E[r, q]: columns q - span + 1 .. q of rows r - 1, r
+    E = np.empty((rows, nq))
+    zp = np.full(cols + 2 * (span - 1), -np.inf)  # the row, nodata as -inf, padded
+    H = np.full(nq, -np.inf)
     for r in range(rows):
         for c in range(cols):
             v = z[r, c]
-            zp[c + 2] = v if v == v else -np.inf
-        for q in range(cols + 2):
-            a = zp[q]
-            b = zp[q + 1]
-            c = zp[q + 2]
-            m = a if a > b else b
-            m = m if m > c else c
+            zp[c + span - 1] = v if v == v else -np.inf
+        for q in range(nq):
+            m = zp[q]
+            for e in range(1, span):
+                x = zp[q + e]
+                m = m if m > x else x
             h = H[q]
             E[r, q] = m if m > h else h
             H[q] = m
@@ -288,8 +291,8 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, out):
             fmin = Fi[r]
         if Fi[r] > fmax:
             fmax = Fi[r]
-    b_first = -fmax - 2
-    b_last = cols - fmin
+    b_first = -fmax - span
+    b_last = cols - fmin + wide
     nl = b_last - b_first + 1
     M = np.full(nl, -np.inf)  # per line: running max of (corner height + t_low * D[r'])
     ring = np.full((near, nl), -np.inf)  # rows that wait before joining M (near > 1)
@@ -309,21 +312,20 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, out):
             out[r, c] = M[c - base] <= lim - 1e-12 * abs(lim)  # False for NaN
         if r == 0:
             continue
-        # this row's segment (rows r - 1 .. r) of the lines over the raster (q = k + 2 in
-        # 0 .. cols + 1; the others hold no surface)
+        # this row's segment (rows r - 1 .. r) of the lines over the raster
         dk = Fi[r - 1] - Fi[r]
         wD = t_low * D[r]
-        sh = b_first + Fi[r] + 2  # q of line index L is L + sh
+        sh = b_first + Fi[r] + 2 + wide  # q of line index L is L + sh
         lo = max(0, min(-sh, -sh - dk))
-        hi = min(nl, max(cols + 2 - sh, cols + 2 - sh - dk))
+        hi = min(nl, max(nq - sh, nq - sh - dk))
         if near > 1:
             for L in range(nl):
                 ring[slot, L] = -np.inf
         for L in range(lo, hi):
             q = L + sh
-            e = E[r, q] if 0 <= q < cols + 2 else -np.inf
+            e = E[r, q] if 0 <= q < nq else -np.inf
             q2 = q + dk
-            if dk != 0 and 0 <= q2 < cols + 2:
+            if dk != 0 and 0 <= q2 < nq:
                 e2 = E[r, q2]
                 if e2 > e:
                     e = e2
