@@ -58,9 +58,10 @@ MAX_WIDE = 4
 def _wide(W: float) -> int:
     return max(1, math.ceil(W)) if W > 0 else 1
 _NO_PYRAMID = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 0)
-#: Rows toward the sun that the bounded exact trace traces for every cell before
-#: :func:`sweep_lit` bounds the rest.
-BOUND_NEAR = 2
+#: Share of a tile's cells left unproven by the one-row proof above which the bounded
+#: trace tries a second exact row (measured: one row is best on smooth terrain, two on
+#: mountains).
+SECOND_ROW = 0.04
 
 
 @dataclass
@@ -247,32 +248,43 @@ class ShadowModel:
     def _bounded(self, z, tile, az, vr, vc, mg, out, ceil, pyramid):
         """The exact horizon, traced only where the answer is not already certain.
 
-        The nearest :data:`BOUND_NEAR` rows toward the sun are traced exactly for
-        every cell; :func:`sweep_lit` then proves, in O(1) per cell, that nothing
-        further can rise above the lowest ray for most lit cells, and a near field
-        above ``ceil`` already hides every light. Only the remaining cells get the
-        full trace (which starts from their near-field horizon). Every answer is
-        the exact trace's: only the work differs.
+        The nearest row toward the sun is traced exactly for every cell;
+        :func:`sweep_lit` then proves, in O(1) per cell, that nothing further can
+        rise above the lowest ray for most lit cells, and a near field above
+        ``ceil`` already hides every light. Where more than :data:`SECOND_ROW` of
+        the cells stay unproven (rough terrain, where the one-row proof is loose),
+        a second row is traced for the cells that the two-row proof then settles.
+        Only the remaining cells get the full trace (which starts from their
+        near-field horizon). Every answer is the exact trace's: only the work
+        differs.
         """
         r0, r1, c0, c1 = tile.core_in_read
         g = self._sweeps[az]
-        v = np.abs(vc if g.transpose else vr)
-        self._exact(z, vr, vc, mg, min(self.maxsearch, BOUND_NEAR / max(float(v.min()), 1e-12)),
-                    tile, out, ceil)
+        v = max(float(np.abs(vc if g.transpose else vr).min()), 1e-12)
+        self._exact(z, vr, vc, mg, min(self.maxsearch, 1.0 / v), tile, out, ceil)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         geom = self._lit_geometry(g, vr, vc, mg, orr)
-        if geom is None:
-            need = out <= ceil  # paths bend too far from the lines: trace every cell
-        else:
+        need = out <= ceil  # NaN cells drop out here
+        if geom is not None:
             D, wide = geom
             zo = np.ascontiguousarray(g.orient(z))
-            lit = np.empty(zo.shape, dtype=np.bool_)
-            sweep_lit(zo, g.Fi[orr], g.Ff[orr], D, self.tan_low, BOUND_NEAR, wide, lit)
-            full = np.empty(z.shape, dtype=np.bool_)
-            g.orient(full)[...] = lit
-            need = ~full[r0:r1, c0:c1]
-            need &= out <= ceil  # NaN cells drop out here
+            Fi, Ff = g.Fi[orr], g.Ff[orr]
+
+            def proven(near):
+                lit = np.empty(zo.shape, dtype=np.bool_)
+                sweep_lit(zo, Fi, Ff, D, self.tan_low, near, wide, lit)
+                full = np.empty(z.shape, dtype=np.bool_)
+                g.orient(full)[...] = lit
+                return full[r0:r1, c0:c1]
+
+            need &= ~proven(1)
+            if need.mean() > SECOND_ROW:
+                second = need & proven(2)
+                if second.any():
+                    self._exact(z, vr, vc, mg, min(self.maxsearch, 2.0 / v), tile, out, ceil,
+                                None, second)
+                    need &= ~second  # settled: a far field under the lowest ray
         if need.any():
             self._exact(z, vr, vc, mg, self.maxsearch, tile, out, ceil, pyramid, need)
 
