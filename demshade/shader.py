@@ -38,8 +38,8 @@ import numpy as np
 
 from .kernels.intensity import count_lit_rays, disc_lit_fraction
 from .kernels.local import hillshade as _hillshade, local_rays
-from .kernels.raymarch import (exact_horizon, exact_horizon_uniform, march_horizon,
-                               max_pyramid, raymarch_shade)
+from .kernels.raymarch import (exact_horizon, exact_horizon_uniform, first_patch_under,
+                               march_horizon, max_pyramid, raymarch_shade)
 from .kernels.sweep import sweep_horizon, sweep_lit
 from .paths import march_directions, plan_sweep
 from .sun import Light
@@ -248,7 +248,8 @@ class ShadowModel:
     def _bounded(self, z, tile, az, vr, vc, mg, out, ceil, pyramid):
         """The exact horizon, traced only where the answer is not already certain.
 
-        The nearest row toward the sun is traced exactly for every cell;
+        The nearest row toward the sun is traced exactly for every cell (most need
+        no trace: :func:`first_patch_under` bounds it by the first patch's slopes);
         :func:`sweep_lit` then proves, in O(1) per cell, that nothing further can
         rise above the lowest ray for most lit cells, and a near field above
         ``ceil`` already hides every light. Where more than :data:`SECOND_ROW` of
@@ -261,7 +262,14 @@ class ShadowModel:
         r0, r1, c0, c1 = tile.core_in_read
         g = self._sweeps[az]
         v = max(float(np.abs(vc if g.transpose else vr).min()), 1e-12)
-        self._exact(z, vr, vc, mg, min(self.maxsearch, 1.0 / v), tile, out, ceil)
+        # the first row: most cells' first patch slopes less than the lowest ray (no trace)
+        easy = np.empty(out.shape, dtype=np.bool_)
+        first_patch_under(z, vr, vc, mg, self.tan_low, r0, r1, c0, c1, easy)
+        out[...] = self.tan_low
+        out[np.isnan(z[r0:r1, c0:c1])] = np.nan
+        if not easy.all():
+            self._exact(z, vr, vc, mg, min(self.maxsearch, 1.0 / v), tile, out, ceil, None,
+                        ~easy)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         geom = self._lit_geometry(g, vr, vc, mg, orr)

@@ -224,3 +224,30 @@ def test_bounded_trace_equals_the_plain_trace_on_real_dems(name):
         finally:
             shader.BOUNDED = True
         np.testing.assert_array_equal(got, want)
+
+
+@given(seed=st.integers(0, 10_000), az=st.floats(0, 359.9), alt=st.floats(0.5, 60),
+       geographic=st.booleans())
+@settings(max_examples=50, deadline=None)
+def test_first_patch_bound_holds(seed, az, alt, geographic):
+    """Where the first patch's corner slopes are under the line, the first band's exact
+    horizon is too (the cell needs no near-field trace)."""
+    from demshade.kernels.raymarch import first_patch_under
+    rng = np.random.default_rng(seed)
+    rows, cols = int(rng.integers(2, 30)), int(rng.integers(2, 30))
+    z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(1, 300)))
+    z[rng.random(z.shape) < 0.05] = np.nan
+    dx = 30.0 * np.cos(np.radians(np.linspace(61, 59, rows))) if geographic else np.full(rows,
+                                                                                         30.0)
+    dy = np.full(rows, 31.0)
+    vr, vc, mg = march_directions(dx, dy, az)
+    t_low = math.tan(math.radians(alt))
+    easy = np.empty(z.shape, dtype=np.bool_)
+    first_patch_under(z, vr, vc, mg, t_low, 0, rows, 0, cols, easy)
+    g = plan_sweep(dx, dy, az, cols)
+    v = np.abs(vc if g.transpose else vr)
+    h = np.empty(z.shape)
+    exact_horizon(z, vr, vc, mg, 1.0 / float(v.max()), float(np.nanmax(z)), 0.0, -1e9, math.inf,
+                  EVERY, 0, rows, 0, cols, h)
+    assert not easy[np.isnan(z)].any()
+    assert np.all(h[easy] <= t_low + 1e-12)

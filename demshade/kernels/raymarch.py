@@ -684,3 +684,53 @@ def _patch_at(x, s):
     if s > 0:
         return int(math.floor(x))
     return int(math.ceil(x)) - 1
+
+
+@njit(cache=True, nogil=True)
+def first_patch_under(z, vr, vc, mg, t_low, r0, r1, c0, c1, out):
+    """Cells whose path cannot rise above the tangent ``t_low`` within its first patch.
+
+    Toward the sun, a path crosses one row (or column) band of the dominant
+    axis inside the first bilinear patch at its cell (the other component is
+    at most one grid unit per band). Along the path ``h(s) - z0`` is the
+    integral of the slope in the path's direction, and on a bilinear patch that
+    slope is linear in position, so no point of the segment is seen above the
+    largest of its values at the four corners (per metre; on grids whose
+    directions change with the row, for both rows' directions, as the
+    direction there is interpolated between them; the Earth's bulge only
+    lowers). ``out[i - r0, j - c0]`` is True when that largest slope is at or
+    under ``t_low`` (less a 1e-12 relative margin): the cell's horizon over its
+    first band is then at most ``t_low``. False for nodata corners (unsure).
+    """
+    rows, cols = z.shape
+    lim = t_low - 1e-12 * abs(t_low)
+    for i in range(r0, r1):
+        sr = 1 if vr[i] > 0.0 else (-1 if vr[i] < 0.0 else 0)
+        pr = i - 1 if sr < 0 else i
+        i2 = i + sr if 0 <= i + sr < rows else i
+        # slope per metre at patch-local (u, w): b A + c C + d (w A + u C), for the two rows'
+        # directions (A, C) = (ur, uc) / m; over the corners, the d term spans these extremes
+        A1 = vr[i] / mg[i]
+        C1 = vc[i] / mg[i]
+        A2 = vr[i2] / mg[i2]
+        C2 = vc[i2] / mg[i2]
+        hi1 = max(0.0, A1, C1, A1 + C1)
+        lo1 = min(0.0, A1, C1, A1 + C1)
+        hi2 = max(0.0, A2, C2, A2 + C2)
+        lo2 = min(0.0, A2, C2, A2 + C2)
+        pc0 = -1 if vc[i] < 0.0 else 0
+        ok_r = 0 <= pr and pr + 1 < rows
+        for j in range(c0, c1):
+            out[i - r0, j - c0] = False
+            pc = j + pc0
+            if not ok_r or pc < 0 or pc + 1 >= cols:
+                continue
+            z00 = z[pr, pc]
+            b = z[pr + 1, pc] - z00
+            c = z[pr, pc + 1] - z00
+            d = z[pr + 1, pc + 1] - z00 - b - c
+            if not (d == d):  # NaN in any corner
+                continue
+            g1 = b * A1 + c * C1 + (d * hi1 if d >= 0.0 else d * lo1)
+            g2 = b * A2 + c * C2 + (d * hi2 if d >= 0.0 else d * lo2)
+            out[i - r0, j - c0] = max(g1, g2) <= lim
