@@ -40,6 +40,15 @@ def spiky(rows, cols, seed):
     return z
 
 
+def plain_shade(z, **kw):
+    """``demshade.shade`` with the plain trace of every cell (the oracle)."""
+    shader.BOUNDED = False
+    try:
+        return demshade.shade(z, **kw)
+    finally:
+        shader.BOUNDED = True
+
+
 def oracle_horizon(z, cell, az, t_floor, curv=0.0, maxsearch=math.inf):
     rows, cols = z.shape
     vr, vc, mg = march_directions(np.full(rows, cell[0]), np.full(rows, cell[1]), az)
@@ -197,13 +206,7 @@ def test_bounded_trace_on_geographic_grids_counts_what_the_plain_trace_counts(se
     dx, dy = 90.0 * np.cos(lats), np.full(rows, 92.0)
     kw = dict(cellsize=(dx, dy), azimuth=az, altitude=alt, rays=10, method="exact",
               curvature=False)
-    got = demshade.shade(z, **kw)
-    shader.BOUNDED = False
-    try:
-        want = demshade.shade(z, **kw)
-    finally:
-        shader.BOUNDED = True
-    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(demshade.shade(z, **kw), plain_shade(z, **kw))
 
 
 @pytest.mark.parametrize("name", ["jacksboro_srtm3.tif", "rmnp_dem.tif",
@@ -217,13 +220,7 @@ def test_bounded_trace_equals_the_plain_trace_on_real_dems(name):
     for az, alt in ((315, 5), (100, 20), (200, 45), (265, 12)):
         kw = dict(cellsize=cells, azimuth=az, altitude=alt, rays=10, method="exact",
                   tile_size=128)
-        got = demshade.shade(z, **kw)
-        shader.BOUNDED = False
-        try:
-            want = demshade.shade(z, **kw)
-        finally:
-            shader.BOUNDED = True
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(demshade.shade(z, **kw), plain_shade(z, **kw))
 
 
 @given(seed=st.integers(0, 10_000), az=st.floats(0, 359.9), alt=st.floats(0.5, 60),

@@ -569,6 +569,8 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, t_ceil, 
                     pc += sc
                     t_c += d_c
             if far:
+                # The patch step below repeats the near loop's on purpose: folded into an
+                # inline helper (tuple returns), Numba's code measured 1.5-2.6x slower.
                     t_r = _next_crossing(pr, sr, d_r)
                     t_c = _next_crossing(pc, sc, d_c)
                     lev = 1

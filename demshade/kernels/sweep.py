@@ -71,13 +71,8 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
     out[:, :] = t_floor
     if rows == 0 or cols == 0:
         return
-    fmin = Fi[0]
-    fmax = Fi[0]
-    for r in range(rows):
-        if Fi[r] < fmin:
-            fmin = Fi[r]
-        if Fi[r] > fmax:
-            fmax = Fi[r]
+    fmin = Fi.min()
+    fmax = Fi.max()
     # Between rows r - 1 and r every line crosses at most one column line, at
     # the same fraction tx[r] of the step for all lines (they are translates),
     # at column (line's base at r - 1) + cx[r]; there the surface is linear
@@ -284,13 +279,8 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, wide, out):
             h = H[q]
             E[r, q] = m if m > h else h
             H[q] = m
-    fmin = Fi[0]
-    fmax = Fi[0]
-    for r in range(rows):
-        if Fi[r] < fmin:
-            fmin = Fi[r]
-        if Fi[r] > fmax:
-            fmax = Fi[r]
+    fmin = Fi.min()
+    fmax = Fi.max()
     b_first = -fmax - span
     b_last = cols - fmin + wide
     nl = b_last - b_first + 1
