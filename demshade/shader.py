@@ -13,7 +13,10 @@ Methods
     counted rays (identical to ``reference``) or the analytic disc fraction.
 ``exact``
     One trace per cell through every bilinear patch on the path, with the
-    exact maximum inside each: the ``step -> 0`` limit of ``march``.
+    exact maximum inside each: the ``step -> 0`` limit of ``march``. It runs
+    *bounded* (:meth:`ShadowModel._bounded`): cells proven lit or dark need no
+    full trace, and traces skip blocks under the horizon line; the answers are
+    the plain trace's (``BOUNDED = False``, the oracle).
 ``sweep``
     The O(n) convex-hull sweep along sun-aligned lines for the far field,
     ``exact`` for the nearest ``near`` rows; unlimited reach only.
