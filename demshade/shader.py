@@ -267,7 +267,7 @@ class ShadowModel:
         v = max(float(np.abs(vc if g.transpose else vr).min()), 1e-12)
         # the first row: most cells' first patch slopes less than the lowest ray (no trace)
         easy = np.empty(out.shape, dtype=np.bool_)
-        first_patch_under(z, vr, vc, mg, self.tan_low, r0, r1, c0, c1, easy)
+        first_patch_under(z, vr, vc, mg, self.tan_low, g.transpose, r0, r1, c0, c1, easy)
         out[...] = self.tan_low
         out[np.isnan(z[r0:r1, c0:c1])] = np.nan
         if not easy.all():
@@ -333,7 +333,8 @@ class ShadowModel:
         if g.flip:
             adv, per = adv[::-1], per[::-1]
         W = float(np.sum(np.abs(np.diff(adv))))
-        if W >= MAX_WIDE:
+        if W >= MAX_WIDE or float(np.max(np.abs(adv))) > 1.0:
+            # (where a row moves more than a column per row the lines skip columns: no proof)
             return None
         return np.concatenate([[0.0], np.cumsum(np.minimum(per[1:], per[:-1]))]), _wide(W)
 

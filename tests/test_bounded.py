@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 import demshade
 from demshade.kernels.intensity import count_lit_rays
@@ -194,6 +194,9 @@ def test_sweep_lit_only_marks_cells_whose_far_field_stays_under_the_line(seed, a
 
 @given(seed=st.integers(0, 10_000), az=st.floats(0, 359.9), alt=st.floats(0.5, 50),
        lat=st.floats(-80, 80), span=st.floats(0.01, 20))
+# found by this test: at 76-84 N the top rows move more columns than rows, against the
+# sweep's axis, so the first band leaves the first patch there
+@example(seed=1186, az=7.0, alt=1.0, lat=80.0, span=8.0)
 @settings(max_examples=30, deadline=None)
 def test_bounded_trace_on_geographic_grids_counts_what_the_plain_trace_counts(seed, az, alt,
                                                                              lat, span):
@@ -234,17 +237,20 @@ def test_first_patch_bound_holds(seed, az, alt, geographic):
     rows, cols = int(rng.integers(2, 30)), int(rng.integers(2, 30))
     z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(1, 300)))
     z[rng.random(z.shape) < 0.05] = np.nan
-    dx = 30.0 * np.cos(np.radians(np.linspace(61, 59, rows))) if geographic else np.full(rows,
+    dx = 30.0 * np.cos(np.radians(np.linspace(84, 70, rows))) if geographic else np.full(rows,
                                                                                          30.0)
     dy = np.full(rows, 31.0)
     vr, vc, mg = march_directions(dx, dy, az)
     t_low = math.tan(math.radians(alt))
     easy = np.empty(z.shape, dtype=np.bool_)
-    first_patch_under(z, vr, vc, mg, t_low, 0, rows, 0, cols, easy)
     g = plan_sweep(dx, dy, az, cols)
+    first_patch_under(z, vr, vc, mg, t_low, g.transpose, 0, rows, 0, cols, easy)
     v = np.abs(vc if g.transpose else vr)
     h = np.empty(z.shape)
-    exact_horizon(z, vr, vc, mg, 1.0 / float(v.max()), float(np.nanmax(z)), 0.0, -1e9, math.inf,
-                  EVERY, 0, rows, 0, cols, h)
+    for i in range(rows):  # each row's first band: at least as long as this reach
+        i2 = min(max(i + int(np.sign(vr[i])), 0), rows - 1)
+        reach = 1.0 / max(v[i], v[i2])
+        exact_horizon(z, vr, vc, mg, reach, float(np.nanmax(z)), 0.0, -1e9, math.inf, EVERY, i,
+                      i + 1, 0, cols, h[i:i + 1])
     assert not easy[np.isnan(z)].any()
     assert np.all(h[easy] <= t_low + 1e-12)

@@ -689,12 +689,15 @@ def _patch_at(x, s):
 
 
 @njit(cache=True, nogil=True)
-def first_patch_under(z, vr, vc, mg, t_low, r0, r1, c0, c1, out):
-    """Cells whose path cannot rise above the tangent ``t_low`` within its first patch.
+def first_patch_under(z, vr, vc, mg, t_low, transpose, r0, r1, c0, c1, out):
+    """Cells whose path cannot rise above the tangent ``t_low`` within its first band.
 
-    Toward the sun, a path crosses one row (or column) band of the dominant
-    axis inside the first bilinear patch at its cell (the other component is
-    at most one grid unit per band). Along the path ``h(s) - z0`` is the
+    Toward the sun, a path crosses one row band (one column band when
+    ``transpose``: the sweep's dominant axis) inside the first bilinear patch
+    at its cell when the other component is at most the dominant one (checked
+    for both rows whose directions the path interpolates; where it is not,
+    on a geographic grid whose rows disagree with the sweep's axis, the cell is
+    left unsure). Along the path ``h(s) - z0`` is the
     integral of the slope in the path's direction, and on a bilinear patch that
     slope is linear in position, so no point of the segment is seen above the
     largest of its values at the four corners (per metre; on grids whose
@@ -722,6 +725,10 @@ def first_patch_under(z, vr, vc, mg, t_low, r0, r1, c0, c1, out):
         lo2 = min(0.0, A2, C2, A2 + C2)
         pc0 = -1 if vc[i] < 0.0 else 0
         ok_r = 0 <= pr and pr + 1 < rows
+        if transpose:
+            ok_r = ok_r and abs(vr[i]) <= abs(vc[i]) and abs(vr[i2]) <= abs(vc[i2])
+        else:
+            ok_r = ok_r and abs(vc[i]) <= abs(vr[i]) and abs(vc[i2]) <= abs(vr[i2])
         for j in range(c0, c1):
             out[i - r0, j - c0] = False
             pc = j + pc0
