@@ -62,6 +62,12 @@ class SweepGeometry:
         v = a.T if self.transpose else a
         return v[::-1] if self.flip else v
 
+    def unorient(self, a: np.ndarray) -> np.ndarray:
+        """A raster-order copy of an oriented array (the inverse of :meth:`orient`)."""
+        out = np.empty(a.shape[::-1] if self.transpose else a.shape, dtype=a.dtype)
+        self.orient(out)[...] = a
+        return out
+
     def oriented_rows(self, rows: slice, cols: slice, shape: tuple[int, int]) -> slice:
         """Global oriented-row range of a window given in raster rows/cols."""
         n = shape[1] if self.transpose else shape[0]

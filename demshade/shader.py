@@ -244,9 +244,7 @@ class ShadowModel:
         finally:
             if pool is not None:
                 pool.shutdown()
-        full = np.empty_like(z)
-        g.orient(full)[...] = best
-        return np.maximum(out, full[r0:r1, c0:c1])
+        return np.maximum(out, g.unorient(best)[r0:r1, c0:c1])
 
     def _bounded(self, z, tile, az, vr, vc, mg, out, ceil, pyramid):
         """The exact horizon, traced only where the answer is not already certain.
@@ -285,9 +283,7 @@ class ShadowModel:
             def proven(near):
                 lit = np.empty(zo.shape, dtype=np.bool_)
                 sweep_lit(zo, Fi, Ff, D, self.tan_low, near, wide, lit)
-                full = np.empty(z.shape, dtype=np.bool_)
-                g.orient(full)[...] = lit
-                return full[r0:r1, c0:c1]
+                return g.unorient(lit)[r0:r1, c0:c1]
 
             need &= ~proven(1)
             if need.mean() > SECOND_ROW:
