@@ -1,6 +1,6 @@
 # Two commands do all the set-up on a fresh machine with Python 3 and pip:
 #   make demo   installs demshade in .venv and shades the bundled sample DEM
-#   make test   installs the test extras in .venv and runs the whole suite
+#   make test   installs the test extras in .venv, lints (ruff) and runs the whole suite
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -20,6 +20,7 @@ demo: install
 		--azimuth 315 --altitude 10 --overwrite -v
 
 test: install
+	$(BIN)/ruff check demshade tests bench
 	$(BIN)/python -m pytest -q
 
 bench: install
