@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import io as rio_io
+from . import writing
 from .api import resolve_options, shade_file, sun_at
 from .engine import default_workers
 from .errors import InputError, OutputError
@@ -277,7 +278,7 @@ def frame_image(path: str, size: int | None = None, stretch=None):
 
     with rasterio.open(path) as ds:
         if ds.count == 1:
-            img = Image.fromarray(rio_io.grey(rio_io.read_intensity(path)), mode="L")
+            img = Image.fromarray(writing.grey(rio_io.read_intensity(path)), mode="L")
         else:
             bands = colour_bands(ds.colorinterp)
             img = to_image(ds.read([b + 1 for b in bands]), ds.dataset_mask() > 0, ds.dtypes[0],
@@ -348,7 +349,7 @@ def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0
         if label:
             img = _label(img, frame.label)
         imgs.append(img)
-    with rio_io.atomic_file(dst, "animation",
+    with writing.atomic_file(dst, "animation",
                             suffix=".part" + (".mp4" if kind == "mp4" else "")) as tmp:
         if kind == "mp4":
             import imageio.v3 as iio

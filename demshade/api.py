@@ -15,6 +15,7 @@ import warnings
 import numpy as np
 
 from . import io as rio_io
+from . import writing
 from .engine import run_tiles
 from .errors import DemshadeWarning, InputError
 from .grid import cell_sizes, vertical_scale
@@ -189,15 +190,15 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     same horizons (:mod:`demshade.sky`), returns the per-tile function to run
     instead of ``model.shade_tile``.
     """
-    if dtype not in rio_io.DTYPES:
-        raise InputError(f"dtype must be one of {', '.join(rio_io.DTYPES)}, got {dtype!r}")
+    if dtype not in writing.DTYPES:
+        raise InputError(f"dtype must be one of {', '.join(writing.DTYPES)}, got {dtype!r}")
     opts = resolve_options(**kwargs)
     dsts = list(dst) if isinstance(dst, (list, tuple)) else [dst]
     if isinstance(dst, (list, tuple)) and len(dsts) != len(opts.lights):
         raise InputError(f"{len(dsts)} outputs for {len(opts.lights)} lights; give one per light")
     for d in dsts:
         if d is not None or not dry_run:
-            rio_io.check_output_path(d, src, overwrite)
+            writing.check_output_path(d, src, overwrite)
     t0 = time.perf_counter()
     sun_note = None
     with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
@@ -249,7 +250,7 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
             return blocks["zmax"], minima
 
         model, tiles, reach, note = plan_sized(grid.shape, cells, opts, stats)
-        nodata, nd_note = rio_io.output_nodata(dtype, grid.nodata, any(has_nan))
+        nodata, nd_note = writing.output_nodata(dtype, grid.nodata, any(has_nan))
         if nd_note:
             warnings.warn(nd_note, DemshadeWarning, stacklevel=2)
         halo_max = tuple(max(t.halo[k] for t in tiles) for k in range(4))
@@ -265,7 +266,7 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         if dry_run:
             report.seconds = time.perf_counter() - t0
             return report
-        encode = rio_io.to_uint8 if dtype == "uint8" else None
+        encode = writing.to_uint8 if dtype == "uint8" else None
         if isinstance(dst, (list, tuple)):
             compute_each = model.shade_tile_each
         else:
@@ -308,10 +309,10 @@ def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_op
     ``tags`` (one dict per output, or None) are written as GeoTIFF metadata.
     ``cog``: write Cloud Optimized GeoTIFFs (``creation_options`` then go to
     GDAL's COG driver)."""
-    profile = rio_io.output_profile(dem.grid, dtype, nodata, None if cog else creation_options)
+    profile = writing.output_profile(dem.grid, dtype, nodata, None if cog else creation_options)
     cog_opts = dict(creation_options or {}) if cog else None
     with contextlib.ExitStack() as stack:
-        sinks = [stack.enter_context(rio_io.AtomicRaster(
+        sinks = [stack.enter_context(writing.AtomicRaster(
             d, profile, tags=tags.get(d) if isinstance(tags, dict) else None, cog=cog_opts))
             for d in dsts]
 

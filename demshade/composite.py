@@ -29,6 +29,7 @@ import tempfile
 import numpy as np
 
 from . import io as rio_io
+from . import writing
 from .errors import InputError, OutputError
 
 RESAMPLING = ("nearest", "bilinear", "cubic", "cubic_spline", "lanczos", "average")
@@ -88,7 +89,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
     from rasterio.windows import Window
 
     check_params(resampling, min_light, gamma)
-    rio_io.check_output_path(dst, imagery, overwrite)
+    writing.check_output_path(dst, imagery, overwrite)
     if os.path.exists(shadow) and os.path.exists(dst) and os.path.samefile(shadow, dst):
         raise OutputError(f"{dst}: the output is the shadow input; choose another output path")
     ext = os.path.splitext(dst)[1].lower()
@@ -103,7 +104,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
         smin, smax = _shadow_range(sds) if stretch else (0.0, 1.0)
         snd = sds.nodata
         if snd is None and sds.dtypes[0] == "uint8":
-            snd = rio_io.UINT8_NODATA
+            snd = writing.UINT8_NODATA
         vrt_kw = dict(crs=ids.crs, transform=ids.transform, width=ids.width, height=ids.height,
                       resampling=Resampling[resampling], dtype="float32", nodata=np.nan)
         if snd is not None:
@@ -154,8 +155,8 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
                 mask = ids.dataset_mask()
                 _write_image(dst, arr, mask, ids.colorinterp, ids.dtypes[0], IMAGE_EXTS[ext])
             else:
-                profile = rio_io.output_profile_like(ids, creation_options)
-                with rio_io.AtomicRaster(dst, profile, count=ids.count,
+                profile = writing.output_profile_like(ids, creation_options)
+                with writing.AtomicRaster(dst, profile, count=ids.count,
                                          colorinterp=ids.colorinterp, tags=tags) as sink:
                     for r0 in range(0, ids.height, BLOCK):
                         for c0 in range(0, ids.width, BLOCK):
@@ -214,7 +215,7 @@ def to_image(data: np.ndarray, valid: np.ndarray, dtype: str, stretch=None, alph
 def _write_image(dst, arr, mask, colorinterp, dtype, fmt):
     """Bands to an 8-bit PNG/JPEG/WebP (:func:`to_image`), nodata transparent but in JPEG."""
     im = to_image(arr[colour_bands(colorinterp)], mask > 0, dtype, alpha=fmt != "JPEG")
-    with rio_io.atomic_file(dst, "image") as tmp:
+    with writing.atomic_file(dst, "image") as tmp:
         im.save(tmp, format=fmt)
 
 
@@ -230,7 +231,7 @@ def shade_onto(dem: str, imagery: str, dst: str, *, composite_kwargs=None, overw
 
     ck = {"resampling": "bilinear", "min_light": 0.0, "gamma": 1.0, **(composite_kwargs or {})}
     check_params(ck["resampling"], ck["min_light"], ck["gamma"])
-    rio_io.check_output_path(dst, imagery, overwrite)
+    writing.check_output_path(dst, imagery, overwrite)
     with rio_io.open_raster(imagery, "imagery") as ids:  # fail before the shading, not after
         if ids.crs is None:
             raise InputError(f"{imagery}: the imagery has no CRS to line the shadows up with; "

@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from . import io as rio_io
+from . import writing
 from .api import RunReport, cellsizes_from_arg, metres, tiles_to_array, tiles_to_file
 from .engine import default_workers
 from .errors import InputError
@@ -107,14 +108,14 @@ def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="s
     the pixel size times ``scale``, as gdaldem does. ``cog=True`` writes a
     Cloud Optimized GeoTIFF.
     """
-    if dtype not in rio_io.DTYPES:
-        raise InputError(f"dtype must be one of {', '.join(rio_io.DTYPES)}, got {dtype!r}")
+    if dtype not in writing.DTYPES:
+        raise InputError(f"dtype must be one of {', '.join(writing.DTYPES)}, got {dtype!r}")
     if scale is not None and not (math.isfinite(scale) and scale > 0):
         raise InputError(f"scale must be a positive number, got {scale}")
     if zfactor is not None and not (math.isfinite(zfactor) and zfactor > 0):
         raise InputError(f"zfactor must be a positive number, got {zfactor}")
     _check(azimuth, altitude, mode, gradient)
-    rio_io.check_output_path(dst, src, overwrite)
+    writing.check_output_path(dst, src, overwrite)
     t0 = time.perf_counter()
     with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
         grid = dem.grid

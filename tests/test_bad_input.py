@@ -141,7 +141,7 @@ def test_output_exists_without_overwrite(runner, corpus):
 
 
 def test_disk_full_leaves_nothing(runner, corpus, monkeypatch):
-    from demshade import io
+    from demshade import writing as io
 
     def full(self, window, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))

@@ -90,7 +90,7 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
     """
     from .. import animate as anim
     from ..errors import InputError
-    from ..io import parse_creation_options
+    from ..writing import parse_creation_options
     from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
@@ -167,7 +167,7 @@ def check_animation_path(path, replace):
     import os
 
     from ..errors import InputError
-    from ..io import check_output_path
+    from ..writing import check_output_path
 
     try:
         check_output_path(path, None, replace)

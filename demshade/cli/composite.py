@@ -32,7 +32,7 @@ def composite(ctx, shadow, imagery, output, resampling, stretch, min_light, gamm
       demshade composite shadow.tif imagery.tif -o shaded.tif --gamma 2.2 --resampling cubic
     """
     from ..composite import composite_file
-    from ..io import parse_creation_options
+    from ..writing import parse_creation_options
     from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)

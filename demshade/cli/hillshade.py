@@ -60,7 +60,7 @@ def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scal
     """
     from ..errors import InputError
     from ..local import hillshade_file
-    from ..io import parse_creation_options
+    from ..writing import parse_creation_options
     from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)

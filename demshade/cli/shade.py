@@ -90,7 +90,7 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
     """
     from .. import api
     from ..errors import InputError
-    from ..io import parse_creation_options
+    from ..writing import parse_creation_options
     from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
@@ -183,7 +183,8 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         if bar is not None:
             bar.close()
     if quicklook:
-        from ..io import read_intensity, write_quicklook
+        from ..io import read_intensity
+        from ..writing import write_quicklook
         write_quicklook(quicklook, read_intensity(output))
     if verbose:
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)

@@ -50,7 +50,8 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
       demshade sky dem.tif -o svf.tif --maxsearch 100 --quicklook svf.png
     """
     from ..errors import InputError
-    from ..io import parse_creation_options, read_intensity, write_quicklook
+    from ..io import read_intensity
+    from ..writing import parse_creation_options, write_quicklook
     from ..sky import sky_file
     from .base import setup_logging
 
