@@ -141,9 +141,37 @@ def open_raster(path: str, what: str = "raster"):
         raise InputError(f"{label}: not a readable raster ({_first_line(e)}); give a GeoTIFF or "
                          f"another GDAL-readable {what}") from None
     try:
+        check_georeferencing(ds, label)
         yield ds
     finally:
         ds.close()
+
+
+def check_georeferencing(ds, path: str):
+    """Refuse a raster georeferenced only by ground control points or RPCs.
+
+    Without a geotransform GDAL reports the identity transform (1-unit cells at
+    the origin), so such a raster would be shaded, or composited, on the wrong
+    ground. :class:`InputError` naming the ``gdalwarp`` command that grids it.
+    """
+    if not ds.transform.is_identity:
+        return
+    try:
+        points, gcp_crs = ds.gcps
+    except Exception:  # noqa: BLE001 - a driver without GCP support has none
+        points, gcp_crs = [], None
+    if points:
+        epsg = None
+        with contextlib.suppress(Exception):
+            epsg = gcp_crs.to_epsg() if gcp_crs else None
+        srs = f"EPSG:{epsg}" if epsg else "<CRS>"
+        raise InputError(f"{path}: georeferenced only by {len(points)} ground control points "
+                         f"(GCPs), not a grid; warp it first: gdalwarp -t_srs {srs} "
+                         f"{path} warped.tif")
+    if getattr(ds, "rpcs", None) is not None:
+        raise InputError(f"{path}: georeferenced only by rational polynomial coefficients "
+                         "(RPCs), not a grid; warp it first: gdalwarp -rpc -t_srs EPSG:4326 "
+                         f"{path} warped.tif")
 
 
 def _first_line(e) -> str:
