@@ -39,10 +39,91 @@ class Grid:
     shape: tuple[int, int]
     nodata: float | None = None
 
-    def is_congruent_with(self, other: "Grid") -> bool:
+    def is_congruent_with(self, other: Grid) -> bool:
         """True when both grids have the same CRS, transform and shape."""
         return (self.shape == other.shape and self.transform.almost_equals(other.transform)
                 and self.crs == other.crs)
+
+
+#: A rotation or shear term at most this fraction of the pixel size is rounding noise
+#: (1e-12 from a reprojection's arithmetic), not a rotation: it is taken as zero.
+ROTATION_TOL = 1e-9
+
+
+def axis_aligned(t: Affine) -> bool:
+    """True when the transform has no rotation or shear, up to :data:`ROTATION_TOL` of the
+    pixel size (``|b| <= tol |a|`` and ``|d| <= tol |e|``)."""
+    return abs(t.b) <= ROTATION_TOL * abs(t.a) and abs(t.d) <= ROTATION_TOL * abs(t.e)
+
+
+@dataclass(frozen=True)
+class Orientation:
+    """How a raster's stored rows and columns map onto the canonical north-up grid.
+
+    Everything that computes (cell sizes, planning, the sun's place, the kernels)
+    works on the *canonical* grid: row 0 = north, columns growing eastward. A file
+    may store its rows from the south (transform ``e > 0``) or its columns from the
+    east (``a < 0``); its *native* grid is what every output is written on, so an
+    output's grid is the input's exactly. Only axis-aligned transforms are flipped;
+    a rotated one is left as it is (and refused by :func:`cell_sizes`). A raster with
+    no geotransform at all (GDAL's identity) is taken as stored, row 0 at the top.
+
+    Both mappings are their own inverse: :meth:`window` takes a window from either
+    grid to the other, :meth:`flip` an array.
+    """
+
+    shape: tuple[int, int]
+    flip_rows: bool = False
+    flip_cols: bool = False
+
+    @classmethod
+    def of(cls, transform: Affine, shape) -> Orientation:
+        shape = (int(shape[0]), int(shape[1]))
+        if transform.is_identity or not axis_aligned(transform):
+            return cls(shape)
+        return cls(shape, transform.e > 0, transform.a < 0)
+
+    @property
+    def flipped(self) -> bool:
+        return self.flip_rows or self.flip_cols
+
+    def window(self, win):
+        """``(r0, r1, c0, c1)`` on one grid to the same cells' window on the other."""
+        r0, r1, c0, c1 = win
+        rows, cols = self.shape
+        if self.flip_rows:
+            r0, r1 = rows - r1, rows - r0
+        if self.flip_cols:
+            c0, c1 = cols - c1, cols - c0
+        return r0, r1, c0, c1
+
+    def flip(self, a: np.ndarray) -> np.ndarray:
+        """An array's last two axes (rows, cols) flipped to the other grid (a contiguous
+        copy when flipped: the kernels' loops are compiled for C order)."""
+        if not self.flipped:
+            return a
+        return np.ascontiguousarray(a[..., ::-1 if self.flip_rows else 1,
+                                      ::-1 if self.flip_cols else 1])
+
+    def canonical_transform(self, t: Affine) -> Affine:
+        """The north-up transform of the same cells: flipped axes start from the other
+        edge with the opposite sign; a numerically zero rotation is dropped."""
+        if not axis_aligned(t):
+            return t
+        rows, cols = self.shape
+        a, c, e, f = t.a, t.c, t.e, t.f
+        if self.flip_cols:
+            a, c = -a, c + a * cols
+        if self.flip_rows:
+            e, f = -e, f + e * rows
+        return Affine(a, 0.0, c, 0.0, e, f)
+
+    def canonical(self, grid: Grid) -> Grid:
+        """``grid`` (native) as the canonical north-up grid."""
+        t = grid.transform
+        if not self.flipped and t.b == 0 and t.d == 0:
+            return grid
+        return Grid(self.canonical_transform(grid.transform), grid.crs, grid.shape, grid.nodata)
 
 
 @dataclass(frozen=True)
@@ -143,7 +224,7 @@ def cell_sizes(grid: Grid, *, min_cell: float = 1e-3, max_distortion: float = 0.
     """
     t = grid.transform
     rows = grid.shape[0]
-    if t.b != 0 or t.d != 0:
+    if not axis_aligned(t):
         raise InputError("the raster's transform is rotated or sheared; warp it to a north-up "
                          "grid first (e.g. gdalwarp)")
     if t.a == 0 or t.e == 0:

@@ -19,34 +19,127 @@ from rasterio.errors import RasterioError
 from rasterio.windows import Window
 
 from .errors import InputError
-from .grid import Grid
+from .grid import Grid, Orientation
+
+
+#: ``float32`` largest finite value: ESRI software stores ``-FLT_MAX`` in nodata cells but
+#: often declares the nodata rounded to text (``-3.40282e+38``), which is no longer equal.
+FLT_MAX = float(np.finfo(np.float32).max)
+#: A declared float nodata this close to +-FLT_MAX (relative) stands for +-FLT_MAX itself.
+FLT_MAX_RTOL = 1e-4
+
 
 @dataclass
 class Dem:
-    """An open DEM band: the dataset, band index and georeferencing."""
+    """An open DEM band: the dataset, band index and georeferencing.
+
+    ``grid`` is the canonical north-up grid everything computes on; ``native`` is the
+    file's own grid (what outputs are written on) and ``orientation`` maps one to the
+    other (:class:`demshade.grid.Orientation`). :meth:`read` takes canonical windows.
+    """
 
     dataset: object
     band: int
     grid: Grid
     path: str = ""
+    native: Grid | None = None
+    orientation: Orientation | None = None
+
+    def __post_init__(self):
+        if self.native is None:
+            self.native = self.grid
+        if self.orientation is None:
+            self.orientation = Orientation(self.native.shape)
+        ds, k = self.dataset, self.band - 1
+        self.scale = float(ds.scales[k]) if ds.scales[k] is not None else 1.0
+        self.offset = float(ds.offsets[k]) if ds.offsets[k] is not None else 0.0
+        if not (math.isfinite(self.scale) and self.scale != 0 and math.isfinite(self.offset)):
+            raise InputError(f"{self.path}: band {self.band} has scale {self.scale:g} and offset "
+                             f"{self.offset:g}, which give no elevations; fix them (gdal_edit.py "
+                             "-scale/-offset)")
+        self._mask = _validity_plan(ds, self.band)
+
+    @property
+    def scaled(self) -> bool:
+        """The band carries a scale or offset (elevation = raw x scale + offset)."""
+        return self.scale != 1.0 or self.offset != 0.0
 
     def read(self, window, zscale: float = 1.0) -> np.ndarray:
-        """Elevations (metres: values x ``zscale``) of a window ``(r0, r1, c0, c1)``."""
-        r0, r1, c0, c1 = window
+        """Elevations in metres of a canonical (north-up) window ``(r0, r1, c0, c1)``.
+
+        ``(raw x scale + offset) x zscale``, with NaN wherever GDAL's validity mask says
+        nodata (see :func:`_validity_plan`) and wherever the value is not finite.
+        """
+        r0, r1, c0, c1 = self.orientation.window(window)
         w = Window(c0, r0, c1 - c0, r1 - r0)
         try:
             a = self.dataset.read(self.band, window=w, out_dtype="float64")
+            bad = ~self._valid(a, w)
         except RasterioError as e:
-            raise InputError(f"{self.path}: cannot read its cells ({_first_line(e)}); the file "
-                             "may be truncated or corrupt") from None
-        nd = self.grid.nodata
-        bad = ~np.isfinite(a)
-        if nd is not None and not math.isnan(nd):
-            bad |= a == nd
+            raise InputError(f"{self.path}: cannot read its cells ({gdal_cause(e)}); the file "
+                             "may be truncated or corrupt, or a source it names is missing") \
+                from None
+        if self.scaled:
+            a *= self.scale
+            a += self.offset
         if zscale != 1.0:
             a *= zscale
+        bad |= ~np.isfinite(a)
         a[bad] = np.nan
-        return a
+        return self.orientation.flip(a)
+
+    def _valid(self, raw: np.ndarray, w: Window) -> np.ndarray:
+        """True where the raw values of window ``w`` are data (see :func:`_validity_plan`)."""
+        use_mask, nodata, near_max, alpha = self._mask
+        if use_mask:
+            ok = self.dataset.read_masks(self.band, window=w) != 0
+        else:
+            ok = np.ones(raw.shape, dtype=bool)
+        if nodata is not None:
+            ok &= raw != nodata
+        if near_max:
+            ok &= raw * near_max < FLT_MAX * (1.0 - FLT_MAX_RTOL)
+        if alpha:
+            ok &= self.dataset.read(alpha, window=w) != 0
+        return ok
+
+
+def _validity_plan(ds, band: int):
+    """How to find a band's nodata cells: ``(use_mask, nodata, near_max, alpha)``.
+
+    GDAL's validity mask decides (``read_masks``): declared nodata, NaN nodata, internal
+    and external (``.msk``) mask bands, per-dataset masks and byte/uint16 alpha bands.
+    Three cases GDAL's mask leaves out are added, each on the raw values:
+
+    * ``nodata``: a declared nodata value when a mask band has taken its place in
+      GDAL's mask (GDAL then ignores the nodata value), in the band's own type;
+    * ``near_max`` (+1 / -1): a float nodata declared within :data:`FLT_MAX_RTOL` of
+      +-FLT_MAX (ESRI's rounded ``-3.40282e+38``): cells that near +-FLT_MAX are nodata
+      (GDAL itself does this for float32 bands, not for float64);
+    * ``alpha``: an alpha band GDAL does not use as a mask (int16, float, or with more
+      bands than GDAL's 2- and 4-band rules): alpha 0 is nodata.
+    """
+    from rasterio.enums import ColorInterp, MaskFlags
+
+    flags = ds.mask_flag_enums[band - 1]
+    use_mask = MaskFlags.all_valid not in flags
+    nd = ds.nodatavals[band - 1]
+    dtype = np.dtype(ds.dtypes[band - 1])
+    nodata = None
+    if nd is not None and not math.isnan(nd) and MaskFlags.nodata not in flags:
+        if np.issubdtype(dtype, np.floating):
+            nodata = float(dtype.type(nd))
+        elif np.issubdtype(dtype, np.integer) and nd == int(nd):
+            nodata = float(nd)
+    near_max = 0
+    if nd is not None and np.issubdtype(dtype, np.floating) and math.isfinite(nd) \
+            and abs(abs(nd) - FLT_MAX) <= FLT_MAX_RTOL * FLT_MAX:
+        near_max = 1 if nd > 0 else -1
+    alpha = 0
+    if MaskFlags.alpha not in flags:
+        alpha = next((k + 1 for k, ci in enumerate(ds.colorinterp)
+                      if ci == ColorInterp.alpha and k + 1 != band), 0)
+    return use_mask, nodata, near_max, alpha
 
 
 _STDIN = {}
@@ -120,8 +213,9 @@ def open_dem(path: str, band: int | None = 1):
                              f"band{'s' if ds.count != 1 else ''}); choose --band 1..{ds.count}")
         if ds.height < 1 or ds.width < 1:
             raise InputError(f"{path}: the raster is empty")
-        nd = ds.nodatavals[band - 1]
-        yield Dem(ds, band, Grid(ds.transform, ds.crs, (ds.height, ds.width), nd), path)
+        native = Grid(ds.transform, ds.crs, (ds.height, ds.width), ds.nodatavals[band - 1])
+        orientation = Orientation.of(native.transform, native.shape)
+        yield Dem(ds, band, orientation.canonical(native), path, native, orientation)
 
 
 @contextlib.contextmanager
@@ -138,7 +232,7 @@ def open_raster(path: str, what: str = "raster"):
     try:
         ds = rasterio.open(path)
     except RasterioError as e:
-        raise InputError(f"{label}: not a readable raster ({_first_line(e)}); give a GeoTIFF or "
+        raise InputError(f"{label}: not a readable raster ({gdal_cause(e)}); give a GeoTIFF or "
                          f"another GDAL-readable {what}") from None
     try:
         check_georeferencing(ds, label)
@@ -179,10 +273,37 @@ def _first_line(e) -> str:
     return text[0] if text else type(e).__name__
 
 
-def read_intensity(path: str) -> np.ndarray:
-    """Band 1 of a shadow raster as float32 0..1 with NaN for nodata."""
+def gdal_cause(e: BaseException) -> str:
+    """The first line of GDAL's own message behind a rasterio error.
+
+    rasterio raises a generic error ("Read failed. See previous exception for
+    details.") *from* the GDAL error that caused it (``CPLE_*``, the missing source of
+    a VRT, "Recursion detected", ...): follow the chain of causes and give the
+    earliest GDAL error's message, or the error's own first line when there is none.
+    """
+    from rasterio._err import CPLE_BaseError
+
+    root, seen, cur = None, set(), e
+    while cur is not None and id(cur) not in seen:
+        seen.add(id(cur))
+        if isinstance(cur, CPLE_BaseError) and _first_line(cur):
+            root = cur
+        cur = cur.__cause__ or (None if cur.__suppress_context__ else cur.__context__)
+    return _first_line(root if root is not None else e)
+
+
+def read_intensity(path: str, north_up: bool = True) -> np.ndarray:
+    """Band 1 of a shadow raster as float32 0..1 with NaN for nodata.
+
+    ``north_up``: rows from the north and columns from the west, whatever order the
+    file stores them in (for previews; ``False`` gives the file's own order).
+    """
     with rasterio.open(path) as ds:
         a = ds.read(1, masked=True)
         if ds.dtypes[0] == "uint8":
-            return (a.astype("float32") / 254.0).filled(np.nan)
-        return a.astype("float32").filled(np.nan)
+            a = (a.astype("float32") / 254.0).filled(np.nan)
+        else:
+            a = a.astype("float32").filled(np.nan)
+        if north_up:
+            a = Orientation.of(ds.transform, a.shape).flip(a)
+        return a
