@@ -34,6 +34,8 @@ from .errors import InputError, OutputError
 
 FRAME_TAG = "DEMSHADE_FRAME"
 ANIMATION_FORMATS = {"gif": "GIF", "webp": "WEBP", "apng": "PNG"}
+#: Most frames one animation may have (a range, a sun path or a rotation).
+MAX_FRAMES = 100000
 
 
 @dataclass(frozen=True)
@@ -46,17 +48,20 @@ class Frame:
 
 
 def _range(spec: str, what: str):
-    m = re.fullmatch(r"\s*(-?[\d.]+)\s*:\s*(-?[\d.]+)\s*:\s*([\d.]+)\s*", str(spec))
-    if not m:
+    num = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"  # a plain number: no nan, no inf
+    m = re.fullmatch(rf"\s*({num})\s*:\s*({num})\s*:\s*({num})\s*", str(spec))
+    values = [float(x) for x in m.groups()] if m else []
+    if not values or not all(math.isfinite(v) and abs(v) < 1e6 for v in values):
         raise InputError(f"{what} {spec!r}: write START:STOP:STEP in degrees, e.g. 0:360:10")
-    a, b, step = (float(x) for x in m.groups())
+    a, b, step = values
     if step <= 0:
         raise InputError(f"{what} {spec!r}: the step must be positive")
-    n = int(math.floor((b - a) / step + 1e-9)) + 1 if b >= a else 0
-    if n < 1:
+    if b < a:
         raise InputError(f"{what} {spec!r}: STOP must not be below START")
-    if n > 100000:
-        raise InputError(f"{what} {spec!r}: {n} frames is too many")
+    count = (b - a) / step  # (a step of 1e-320 makes this inf: compare before int())
+    if not count < MAX_FRAMES:
+        raise InputError(f"{what} {spec!r}: more than {MAX_FRAMES} frames; use a larger step")
+    n = int(math.floor(count + 1e-9)) + 1
     return [a + k * step for k in range(n)]
 
 
@@ -64,6 +69,8 @@ def rotation(frames: int, altitude: float, start: float = 0.0) -> list[Frame]:
     """``frames`` azimuths evenly around the full circle (no repeated end frame)."""
     if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:
         raise InputError(f"frames must be a whole number >= 1, got {frames!r}")
+    if frames > MAX_FRAMES:
+        raise InputError(f"--frames {frames} is more than {MAX_FRAMES} frames")
     return [Frame((start + 360.0 * k / frames) % 360.0, altitude,
                   f"azimuth {(start + 360.0 * k / frames) % 360.0:05.1f}")
             for k in range(frames)]
@@ -88,10 +95,10 @@ def azimuth_range(spec: str, altitudes) -> list[Frame]:
 
 def parse_every(text: str) -> dt.timedelta:
     """``"10min"``, ``"30s"``, ``"1h"`` (or a bare number of minutes) to a timedelta."""
-    m = re.fullmatch(r"\s*([\d.]+)\s*(s|sec|min|m|h|hr)?\s*", str(text))
-    if not m or float(m.group(1)) <= 0:
+    m = re.fullmatch(r"\s*(\d+\.?\d*|\.\d+)\s*(s|sec|min|m|h|hr)?\s*", str(text))
+    v = float(m.group(1)) if m else math.nan
+    if not (0 < v < 1e6):  # (NaN fails too)
         raise InputError(f"--every {text!r}: write e.g. 10min, 30s or 1h")
-    v = float(m.group(1))
     unit = m.group(2) or "min"
     secs = v * {"s": 1, "sec": 1, "min": 60, "m": 60, "h": 3600, "hr": 3600}[unit]
     return dt.timedelta(seconds=secs)
@@ -136,8 +143,8 @@ def sun_path(dem_path: str, date: str, start: str, stop: str, every: str, tz=Non
     while t <= b + dt.timedelta(microseconds=1):
         times.append(t)
         t += step
-        if len(times) > 100000:
-            raise InputError("more than 100000 frames; use a longer --every")
+        if len(times) > MAX_FRAMES:
+            raise InputError(f"more than {MAX_FRAMES} frames; use a longer --every")
     frames = []
     with rio_io.open_dem(dem_path, band) as dem:
         for t in times:
@@ -332,8 +339,9 @@ def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0
     if kind not in (*ANIMATION_FORMATS, "mp4"):
         raise OutputError(f"{dst}: unknown animation type {kind!r}; use .gif, .webp, .png "
                           "(APNG) or .mp4")
-    if not (fps > 0):
-        raise InputError(f"fps must be positive, got {fps}")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(fps) and fps > 0):
+        raise InputError(f"fps must be a positive, finite number, got {fps!r}")
     if kind == "mp4":
         try:
             import imageio.v3 as iio  # noqa: F401

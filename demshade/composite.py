@@ -54,10 +54,14 @@ def check_params(resampling, min_light, gamma):
     if resampling not in RESAMPLING:
         raise InputError(f"unknown resampling {resampling!r}; choose one of "
                          f"{', '.join(RESAMPLING)}")
-    if not (isinstance(min_light, (int, float)) and 0.0 <= min_light <= 1.0):
-        raise InputError(f"min-light must be between 0 and 1, got {min_light!r}")
-    if not (isinstance(gamma, (int, float)) and math.isfinite(gamma) and gamma > 0):
-        raise InputError(f"gamma must be a positive number, got {gamma!r}")
+    if not (_real(min_light) and 0.0 <= min_light <= 1.0):  # (NaN fails the comparison)
+        raise InputError(f"min-light must be a number between 0 and 1, got {min_light!r}")
+    if not (_real(gamma) and math.isfinite(gamma) and gamma > 0):
+        raise InputError(f"gamma must be a positive, finite number, got {gamma!r}")
+
+
+def _real(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
 def _shadow_range(shadow_ds) -> tuple[float, float]:

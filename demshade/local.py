@@ -22,10 +22,11 @@ from . import writing
 from .api import RunReport, cellsizes_from_arg, metres, tiles_to_array, tiles_to_file
 from .engine import default_workers
 from .errors import InputError
-from .grid import CellSizes, cell_sizes, vertical_scale
+from .grid import CellSizes, cell_sizes
 from .kernels.local import GRADIENTS, MODES, hillshade as _hillshade_kernel
 from .sun import Sun
 from .tiling import fixed_halo_tiles
+from .units import resolve_zscale
 
 #: Byte nodata, as gdaldem writes it.
 BYTE_NODATA = 0
@@ -41,6 +42,15 @@ def _check(azimuth, altitude, mode, gradient):
         raise InputError(f"unknown gradient {gradient!r}; choose Horn or ZevenbergenThorne")
     Sun(azimuth, altitude, 0.0)  # the same angle checks as every light
     return MODES.index(mode), GRADIENTS.index(g)
+
+
+def _positive(name, v):
+    """``v`` is None or a positive, finite real number (not NaN, not inf, not a bool)."""
+    if v is None:
+        return
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(v) and v > 0):
+        raise InputError(f"{name} must be a positive, finite number, got {v!r}")
 
 
 class HillshadeModel:
@@ -88,7 +98,8 @@ def hillshade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, m
 
     ``1 + 254 * I`` is gdaldem's byte value (``255 * I`` for igor).
     """
-    zm = metres(elevation, zfactor, nodata)
+    _positive("zfactor", zfactor)
+    zm = metres(elevation, 1.0 if zfactor is None else zfactor, nodata)
     model = HillshadeModel(cellsizes_from_arg(cellsize, zm.shape[0]), azimuth, altitude, mode,
                            gradient, edges)
     return tiles_to_array(zm, fixed_halo_tiles(zm.shape, tile_size, 1), model.shade_tile,
@@ -103,17 +114,15 @@ def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="s
 
     ``dtype="uint8"`` writes gdaldem's bytes (1..255, nodata 0);
     ``"float32"`` the intensity 0..1 (nodata NaN), for combining with other
-    layers. ``zfactor=None`` takes the vertical unit from the band's
-    metadata. ``scale`` (gdaldem ``-s``) replaces the ground cell sizes by
+    layers. ``zfactor=None`` takes the vertical unit from the DEM (band unit,
+    else the CRS's vertical or linear unit; see :func:`demshade.units.elevation_unit`). ``scale`` (gdaldem ``-s``) replaces the ground cell sizes by
     the pixel size times ``scale``, as gdaldem does. ``cog=True`` writes a
     Cloud Optimized GeoTIFF.
     """
     if dtype not in writing.DTYPES:
         raise InputError(f"dtype must be one of {', '.join(writing.DTYPES)}, got {dtype!r}")
-    if scale is not None and not (math.isfinite(scale) and scale > 0):
-        raise InputError(f"scale must be a positive number, got {scale}")
-    if zfactor is not None and not (math.isfinite(zfactor) and zfactor > 0):
-        raise InputError(f"zfactor must be a positive number, got {zfactor}")
+    _positive("scale", scale)
+    _positive("zfactor", zfactor)
     _check(azimuth, altitude, mode, gradient)
     writing.check_output_path(dst, src, overwrite)
     t0 = time.perf_counter()
@@ -126,11 +135,8 @@ def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="s
             rows = grid.shape[0]
             cells = CellSizes(np.full(rows, abs(t.a) * scale), np.full(rows, abs(t.e) * scale),
                               "given", f"pixel size x {scale:g} (gdaldem -s)")
-        if zfactor is None:
-            factor, znote = vertical_scale(dem.dataset.units[dem.band - 1])
-            zfactor = factor or 1.0
-        else:
-            znote = f"elevations x {zfactor:g} (--zfactor)"
+        zfactor, znote = resolve_zscale(zfactor, dem.dataset.units[dem.band - 1], grid.crs,
+                                        path=src, option="--zfactor")
         model = HillshadeModel(cells, azimuth, altitude, mode, gradient, edges,
                                pixel_aspect=scale is not None)
         tiles = fixed_halo_tiles(grid.shape, tile_size, 1)

@@ -18,6 +18,11 @@ DEFAULT_TILE = 512
 BASE_MB = 220.0
 #: Default budget for a run's peak resident memory, MB (``--memory-limit``).
 DEFAULT_MEMORY_MB = 1200.0
+#: Most rays across the disc: 1/100000 levels are finer than float32 output can matter
+#: (``--analytic`` is their limit).
+MAX_RAYS = 100_000
+#: Models that planning may hold at once (two methods, tile sizes tried while shrinking).
+PLANNED_MODELS = 8
 
 #: Quality presets: the method and, for the sweep, how many rows next to each
 #: cell are traced exactly and how many passes it makes (see README "Accuracy" for
@@ -31,8 +36,9 @@ QUALITY = {
 }
 #: Presets whose method planning may change (see ``planning.plan_sized``).
 AUTO_PRESETS = ("draft",)
-#: Default march step in grid units (see README: step convergence).
+#: Default march step in grid units (see README: step convergence), and the largest allowed.
 DEFAULT_STEP = 0.05
+MAX_STEP = 4.0
 #: Standard coefficient of atmospheric refraction, and the Earth's mean radius (m).
 REFRACTION_K = 0.13
 EARTH_RADIUS = 6371008.8
@@ -111,9 +117,10 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if quality not in QUALITY:
         raise InputError(f"unknown quality {quality!r}; choose one of {', '.join(QUALITY)}")
     preset = QUALITY[quality]
-    if maxsearch is not None:
-        if not (isinstance(maxsearch, (int, float, np.integer, np.floating)) and maxsearch > 0):
-            raise InputError(f"maxsearch must be a positive number of cells, got {maxsearch}")
+    if maxsearch is not None and not (_real(maxsearch) and math.isfinite(maxsearch)
+                                      and maxsearch > 0):
+        raise InputError(f"maxsearch must be a positive, finite number of cells (None = "
+                         f"unlimited), got {maxsearch!r}")
     ms = math.inf if maxsearch is None else float(maxsearch)
     auto = method is None and quality in AUTO_PRESETS and math.isinf(ms)
     if method is None:
@@ -134,32 +141,67 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
                          "or another method")
     if step is None:
         step = DEFAULT_STEP
+    if not (_real(step) and math.isfinite(step) and 0 < step <= MAX_STEP):
+        raise InputError(f"step must be a number of cells in (0, {MAX_STEP:g}], got {step!r}")
     if rays is not None and (isinstance(rays, bool) or not isinstance(rays, (int, np.integer))
                              or rays < 1):
         raise InputError(f"rays must be a whole number >= 1, got {rays!r}")
-    if zscale is not None and not (isinstance(zscale, (int, float, np.floating))
-                                   and math.isfinite(zscale) and zscale > 0):
+    if zscale is not None and not (_real(zscale) and math.isfinite(zscale) and zscale > 0):
         raise InputError(f"zscale must be a positive number (metres per elevation unit), "
                          f"got {zscale}")
-    tile_size = tile_size or DEFAULT_TILE
-    if tile_size < 1:
-        raise InputError(f"tile size must be at least 1 cell, got {tile_size}")
-    workers = workers or default_workers()
-    if workers < 1:
-        raise InputError(f"workers must be at least 1, got {workers}")
+    tile_size = DEFAULT_TILE if tile_size is None else tile_size
+    if not (_whole(tile_size) and tile_size >= 1):
+        raise InputError(f"tile size must be a whole number of cells >= 1, got {tile_size!r}")
+    workers = default_workers() if workers is None else workers
+    if not (_whole(workers) and workers >= 1):
+        raise InputError(f"workers must be a whole number >= 1, got {workers!r}")
     if curvature not in (None, True, False):
         raise InputError(f"curvature must be None (auto), True or False, got {curvature!r}")
     if lambert not in (True, False):
         raise InputError(f"lambert must be True or False, got {lambert!r}")
     memory_mb = DEFAULT_MEMORY_MB if memory_limit is None else memory_limit
-    if not (isinstance(memory_mb, (int, float)) and math.isfinite(memory_mb)
-            and memory_mb >= BASE_MB + 16):
+    if not (_real(memory_mb) and math.isfinite(memory_mb) and memory_mb >= BASE_MB + 16):
         raise InputError(f"memory limit must be at least {BASE_MB + 16:.0f} MB (demshade itself "
                          f"takes about {BASE_MB:.0f} MB), got {memory_limit!r}")
+    if horizon_floor is not None and not (_real(horizon_floor) and -90 <= horizon_floor <= 90):
+        raise InputError(f"horizon floor must be an altitude in degrees, got {horizon_floor!r}")
+    if rays is not None:
+        need = ray_table_mb(int(rays), len(lights), int(workers))
+        if BASE_MB + need > memory_mb:
+            raise InputError(f"--rays {rays} needs about {_size(need)} for its ray tables, over "
+                             f"--memory-limit {memory_mb:g} MB; use fewer --rays or --analytic")
+        if rays > MAX_RAYS:
+            raise InputError(f"--rays {rays} is more than {MAX_RAYS}: levels of 1/{MAX_RAYS} are "
+                             "finer than any output shows; use --analytic for the exact disc "
+                             "fraction")
     return Options(lights, method, None if rays is None else int(rays), float(step), ms,
-                   None if zscale is None else float(zscale), int(tile_size), int(workers), int(preset["near"]),
-                   int(preset["passes"]), curvature, bool(lambert), horizon_floor,
-                   float(memory_mb), auto)
+                   None if zscale is None else float(zscale), int(tile_size), int(workers),
+                   int(preset["near"]), int(preset["passes"]), curvature, bool(lambert),
+                   horizon_floor, float(memory_mb), auto)
+
+
+def ray_table_mb(rays: int, lights: int, workers: int) -> float:
+    """MB of the tables that grow with ``rays`` (measured with tracemalloc).
+
+    Building one light's equal-area rays peaks at 64 bytes per ray (the
+    bisection's arrays); each light keeps 8 bytes per ray in every planned
+    model (planning may hold up to :data:`PLANNED_MODELS`), and the
+    reference method copies 16 bytes per ray for each tile in flight.
+    """
+    return rays * (64.0 + 8.0 * PLANNED_MODELS * lights + 16.0 * workers) / 2 ** 20
+
+
+def _size(mb: float) -> str:
+    return f"{mb / 1024:,.1f} GB" if mb >= 1024 else f"{mb:,.0f} MB"
+
+
+def _real(v) -> bool:
+    """A real number (not a bool, a string or None); NaN and inf still need their own test."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _whole(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 def _lights(lights, azimuth, altitude, sun_diameter) -> list:

@@ -5,7 +5,7 @@ import sys
 import click
 
 from .base import Command
-from .options import (analytic_opt, band_opt, composite_opts, creation_opt, curvature_opt,
+from .options import (FiniteFloat, analytic_opt, band_opt, composite_opts, creation_opt, curvature_opt,
                       dtype_opt, lambert_opt, method_opt, quality_opt, quiet_opt, rays_opt,
                       sun_diameter_opt, verbose_opt, workers_opt, zscale_opt)
 
@@ -17,7 +17,7 @@ from .options import (analytic_opt, band_opt, composite_opts, creation_opt, curv
 @click.option("--frames", default=None, type=click.IntRange(1),
               help="Frames in a full rotation of the azimuth (default 144).")
 @click.option("-e", "--altitude", default=30.0, show_default=True,
-              type=click.FloatRange(-90, 90), help="Sun altitude for a rotation, degrees.")
+              type=FiniteFloat(-90, 90), help="Sun altitude for a rotation, degrees.")
 @click.option("--azimuths", default=None, metavar="START:STOP:STEP",
               help="Azimuths instead of a full rotation, e.g. 270:360:5 (degrees).")
 @click.option("--altitudes", default=None, metavar="START:STOP:STEP",
@@ -42,7 +42,7 @@ from .options import (analytic_opt, band_opt, composite_opts, creation_opt, curv
               help="Also assemble an animated PNG.")
 @click.option("--mp4", type=click.Path(dir_okay=False), default=None,
               help="Also assemble an MP4 (needs the extra demshade[video]).")
-@click.option("--fps", default=12.0, show_default=True, type=click.FloatRange(min=0.1),
+@click.option("--fps", default=12.0, show_default=True, type=FiniteFloat(min=0.1),
               help="Frames per second of the animation.")
 @click.option("--size", default=800, show_default=True, type=click.IntRange(16),
               help="Longest side of the animation, pixels.")

@@ -3,17 +3,17 @@
 import click
 
 from .base import Command
-from .options import (band_opt, check_stdout, cog_opt, creation_opt, emit_json, json_opt,
+from .options import (FINITE, FiniteFloat, band_opt, check_stdout, cog_opt, creation_opt, emit_json, json_opt,
                       output_opt, overwrite_opt, quiet_opt, verbose_opt, workers_opt)
 
 
 @click.command(cls=Command, short_help="Local hillshade, as gdaldem computes it.")
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
 @output_opt
-@click.option("-a", "--azimuth", "-az", default=315.0, show_default=True, type=float,
+@click.option("-a", "--azimuth", "-az", default=315.0, show_default=True, type=FINITE,
               help="Light azimuth, degrees clockwise from north.")
 @click.option("-e", "--altitude", "-alt", default=45.0, show_default=True,
-              type=click.FloatRange(-90, 90), help="Light altitude, degrees.")
+              type=FiniteFloat(-90, 90), help="Light altitude, degrees.")
 @click.option("--alg", "gradient", default="Horn", show_default=True,
               type=click.Choice(["Horn", "ZevenbergenThorne"], case_sensitive=False),
               help="Gradient: Horn (smoother) or Zevenbergen-Thorne (for smooth terrain).")
@@ -23,9 +23,9 @@ from .options import (band_opt, check_stdout, cog_opt, creation_opt, emit_json, 
               help="USGS blend of lights from 225, 270, 315 and 360 degrees (ignores --azimuth).")
 @click.option("--igor", "mode", flag_value="igor",
               help="Igor Kaschik's slope-and-aspect shading (ignores --altitude).")
-@click.option("-z", "--zfactor", default=None, type=click.FloatRange(min=0, min_open=True),
+@click.option("-z", "--zfactor", default=None, type=FiniteFloat(min=0, min_open=True),
               help="Metres per elevation unit. Default: from the band's unit metadata, else 1.")
-@click.option("-s", "--scale", default=None, type=click.FloatRange(min=0, min_open=True),
+@click.option("-s", "--scale", default=None, type=FiniteFloat(min=0, min_open=True),
               help="gdaldem's constant horizontal scale (111120 for degrees). Default: true "
                    "ground metres per row from the CRS, so no scale is ever needed.")
 @click.option("--edges/--no-edges", default=True, show_default=True,

@@ -1,6 +1,37 @@
 """Click options shared by every subcommand (rio conventions)."""
 
+import math
+
 import click
+
+
+class FiniteFloat(click.FloatRange):
+    """A float option that must be a finite number (and within an optional range).
+
+    click's ``float`` and ``FloatRange`` accept ``nan`` (every comparison with it is
+    false, so no range rejects it) and ``inf``. Every float option of every command
+    uses this type instead: NaN and +-inf are usage errors (exit 2) naming the option.
+    """
+
+    name = "float"
+
+    def convert(self, value, param, ctx):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            return super().convert(value, param, ctx)  # click's own "is not a valid float"
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number.", param, ctx)
+        return super().convert(value, param, ctx)
+
+    def _describe_range(self):  # the "[...]" in --help
+        if self.min is None and self.max is None:
+            return "finite"
+        return super()._describe_range()
+
+
+#: Any finite float.
+FINITE = FiniteFloat()
 
 overwrite_opt = click.option("--overwrite", is_flag=True,
                              help="Replace the output file if it exists.")
@@ -30,10 +61,10 @@ def composite_opts(f):
         click.option("--stretch", is_flag=True,
                      help="Stretch the shadow to its own min..max first (the article's "
                           "-normalize)."),
-        click.option("--min-light", default=0.0, show_default=True, type=click.FloatRange(0, 1),
+        click.option("--min-light", default=0.0, show_default=True, type=FiniteFloat(0, 1),
                      help="Floor of the multiplier, so shadows are never black."),
         click.option("--gamma", default=1.0, show_default=True,
-                     type=click.FloatRange(min=0, min_open=True),
+                     type=FiniteFloat(min=0, min_open=True),
                      help="Multiply in linear light decoded with this gamma (2.2 as rayshader's "
                           "add_shadow); 1 = plain multiply."),
     ]):
@@ -84,7 +115,7 @@ cog_opt = click.option("--cog", is_flag=True,
                             "--co then takes COG options such as BLOCKSIZE, COMPRESS).")
 
 memory_opt = click.option("--memory-limit", "memory_limit", default=None,
-                          type=click.FloatRange(min=0, min_open=True), metavar="MB",
+                          type=FiniteFloat(min=0, min_open=True), metavar="MB",
                           help="Peak memory budget, MB (default 1200): tiles shrink, then "
                                "workers drop, to fit it.")
 
@@ -94,7 +125,7 @@ lambert_opt = click.option("--lambert", is_flag=True,
                            help="Multiply by the cosine of the sun's incidence angle on the "
                                 "slope (absolute, not rescaled to the scene's maximum).")
 sun_diameter_opt = click.option("--sun-diameter", default=0.533, show_default=True,
-                                type=click.FloatRange(0, 20),
+                                type=FiniteFloat(0, 20),
                                 help="Angular diameter of the sun, degrees (0 = point light, "
                                      "hard shadows).")
 rays_opt = click.option("-r", "--rays", default=10, show_default=True, type=click.IntRange(1),
@@ -135,7 +166,7 @@ def method_opt(choices=("reference", "march", "exact", "sweep", "local")):
 
 
 zscale_opt = click.option("-z", "--zscale", default=None,
-                          type=click.FloatRange(min=0, min_open=True),
+                          type=FiniteFloat(min=0, min_open=True),
                           help="Metres per elevation unit (0.3048 for feet). Default: from the "
                                "band's unit metadata (m, ft, US survey foot), else 1.")
 curvature_opt = click.option("--curvature/--no-curvature", default=None,

@@ -6,7 +6,7 @@ import sys
 import click
 
 from .base import Command
-from .options import (analytic_opt, band_opt, check_stdout, cog_opt, composite_opts,
+from .options import (FINITE, FiniteFloat, analytic_opt, band_opt, check_stdout, cog_opt, composite_opts,
                       creation_opt, curvature_opt, dtype_opt, emit_json, json_opt, lambert_opt,
                       memory_opt, method_opt, overwrite_opt, quality_opt, quicklook_opt,
                       quiet_opt, rays_opt, sun_diameter_opt, tile_size_opt, verbose_opt,
@@ -17,10 +17,10 @@ from .options import (analytic_opt, band_opt, check_stdout, cog_opt, composite_o
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
 @click.option("-o", "--output", "output", default=None, type=click.Path(dir_okay=False),
               help="Output GeoTIFF path (- = stdout). Required unless --dry-run.")
-@click.option("-a", "--azimuth", default=315.0, show_default=True, type=float,
+@click.option("-a", "--azimuth", default=315.0, show_default=True, type=FINITE,
               help="Sun azimuth, degrees clockwise from north (315 = NW light).")
 @click.option("-e", "--altitude", default=45.0, show_default=True,
-              type=click.FloatRange(-90, 90), help="Sun altitude above the horizon, degrees.")
+              type=FiniteFloat(-90, 90), help="Sun altitude above the horizon, degrees.")
 @click.option("--light", "lights", multiple=True, metavar="AZ,ALT[,WEIGHT]",
               help="A light source; repeat for several (output = weighted mean; one horizon "
                    "per distinct azimuth). Replaces --azimuth/--altitude.")
@@ -34,9 +34,9 @@ from .options import (analytic_opt, band_opt, check_stdout, cog_opt, composite_o
 @analytic_opt
 @quality_opt
 @method_opt()
-@click.option("--maxsearch", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--maxsearch", type=FiniteFloat(min=0, min_open=True), default=None,
               help="Longest shadow ray, cells (default: unlimited, to the raster edge).")
-@click.option("--step", type=click.FloatRange(min=0, min_open=True, max=4), default=None,
+@click.option("--step", type=FiniteFloat(min=0, min_open=True, max=4), default=None,
               help="March step, cells (reference and march methods). Default: 0.05.")
 @zscale_opt
 @curvature_opt
@@ -224,9 +224,9 @@ def parse_light(text: str):
         values = tuple(float(p) for p in parts)
     except ValueError:
         values = ()
-    if len(values) not in (2, 3):
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
         raise InputError(f"--light {text!r}: write AZIMUTH,ALTITUDE or AZIMUTH,ALTITUDE,WEIGHT "
-                         "in degrees (e.g. --light 315,30,2)")
+                         "as finite numbers, in degrees (e.g. --light 315,30,2)")
     return values
 
 

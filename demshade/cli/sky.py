@@ -3,7 +3,7 @@
 import click
 
 from .base import Command
-from .options import (band_opt, check_stdout, cog_opt, creation_opt, curvature_opt, dtype_opt,
+from .options import (FiniteFloat, band_opt, check_stdout, cog_opt, creation_opt, curvature_opt, dtype_opt,
                       emit_json, json_opt, method_opt, output_opt, overwrite_opt, sky_quality_opt,
                       quicklook_opt, quiet_opt, tile_size_opt, verbose_opt, workers_opt,
                       zscale_opt)
@@ -17,7 +17,7 @@ from .options import (band_opt, check_stdout, cog_opt, creation_opt, curvature_o
 @click.option("--weighting", type=click.Choice(["svf", "cosine"]), default="svf",
               show_default=True, help="svf = visible fraction of the sky's solid angle (RVT); "
               "cosine = diffuse light from a uniform sky on a horizontal surface.")
-@click.option("--maxsearch", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--maxsearch", type=FiniteFloat(min=0, min_open=True), default=None,
               help="Search radius, cells (default: unlimited, with the O(n) sweep).")
 @sky_quality_opt
 @method_opt(("march", "exact", "sweep"))
