@@ -199,8 +199,13 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
     if os.path.exists(frames_dir) and not os.path.isdir(frames_dir):
         raise OutputError(f"{frames_dir}: exists and is not a directory; give a frames folder")
     from .grid import cell_sizes
+    from .units import resolve_zscale
     with rio_io.open_dem(dem, band) as d:  # a bad DEM fails here, before any folder is made
         cell_sizes(d.grid)
+        # the elevation unit once for every frame (one warning, not one per pass)
+        shade_kwargs["zscale"] = resolve_zscale(shade_kwargs.get("zscale"),
+                                                d.dataset.units[d.band - 1], d.grid.crs,
+                                                path=dem)[0]
     if over is not None:
         with rio_io.open_raster(over, "imagery"):
             pass

@@ -18,12 +18,13 @@ from . import io as rio_io
 from . import writing
 from .engine import run_tiles
 from .errors import DemshadeWarning, InputError
-from .grid import cell_sizes, vertical_scale
+from .grid import cell_sizes
 from .options import (BASE_MB, DEFAULT_MEMORY_MB, DEFAULT_STEP, DEFAULT_TILE,  # noqa: F401
                       EARTH_RADIUS, QUALITY, REFRACTION_K, Options, RunReport, resolve_options)
 from .planning import (MIN_TILE, cellsizes_from_arg, make_plan, plan_sized,  # noqa: F401
                        curvature_coefficient, estimate, sweep_tile_size, tile_bytes)
 from .tiling import core_windows
+from .units import resolve_zscale
 
 
 def shade(elevation, *, cellsize=(1.0, 1.0), azimuth=315.0, altitude=45.0, sun_diameter=0.533,
@@ -180,7 +181,10 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     ``method``, ``quality``, ``zscale``, ``tile_size``, ``workers``,
     ``curvature``). Cell sizes come from the CRS (see
     :func:`demshade.grid.cell_sizes`); with ``zscale=None`` the vertical unit
-    comes from the band's unit metadata (metres when none is recorded). The output
+    comes from the band's unit metadata, else the CRS's vertical or linear unit, metres
+    for geographic CRSs (:func:`demshade.units.elevation_unit`; a
+    :class:`DemshadeWarning` when it is not the metre, an :class:`InputError` for a
+    band unit that is not a known length). The output
     has the input's CRS, transform, size and nodata (see
     :func:`demshade.io.output_nodata`); ``dtype="uint8"`` writes 0..254 with
     255 = nodata. ``on_plan(report)`` is called once the tiles are planned.
@@ -203,17 +207,17 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     sun_note = None
     with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
         grid = dem.grid
+        # metres per elevation unit: --zscale, else the band's unit, the CRS's vertical or
+        # linear unit, metres for geographic CRSs (a warning when it is not the metre)
+        zscale, znote = resolve_zscale(opts.zscale, dem.dataset.units[dem.band - 1], grid.crs,
+                                       path=src)
         if when is not None:
             if kwargs.get("lights"):
                 raise InputError("give either a time or lights, not both")
-            az, alt, sun_note = sun_at(dem, when, opts.sun.sun_diameter)
+            az, alt, sun_note = sun_at(dem, when, opts.sun.sun_diameter, zscale)
             opts = resolve_options(**{**kwargs, "azimuth": az, "altitude": alt})
         cells = cell_sizes(grid)
-        if opts.zscale is None:
-            factor, znote = vertical_scale(dem.dataset.units[dem.band - 1])
-            opts.zscale = factor or 1.0
-        else:
-            znote = f"elevations x {opts.zscale:g} (--zscale)"
+        opts.zscale = zscale
         has_nan = []
         blocks = {}
 
@@ -350,7 +354,7 @@ def _dask(scheduler, src, band, opts):
     return dask_runner(scheduler, rio_io.WindowReader(path, band, opts.zscale), opts.workers)
 
 
-def sun_at(dem, when, sun_diameter: float = 0.533) -> tuple[float, float, str]:
+def sun_at(dem, when, sun_diameter: float = 0.533, zscale: float = 1.0) -> tuple[float, float, str]:
     """The sun over the DEM's centre at ``when``: grid azimuth, altitude and a note.
 
     The position is NREL SPA's (:mod:`demshade.solar`) with refraction for
@@ -364,7 +368,7 @@ def sun_at(dem, when, sun_diameter: float = 0.533) -> tuple[float, float, str]:
     rows, cols = dem.grid.shape
     x, y = dem.grid.transform * (cols / 2.0, rows / 2.0)
     lon, lat = solar.lonlat_of(dem.grid.crs, x, y)
-    zc = dem.read((rows // 2, rows // 2 + 1, cols // 2, cols // 2 + 1))[0, 0]
+    zc = dem.read((rows // 2, rows // 2 + 1, cols // 2, cols // 2 + 1), zscale)[0, 0]
     elev = float(zc) if np.isfinite(zc) else 0.0
     az_true, alt = solar.sun_position(when, lon, lat, elev)
     conv = solar.grid_convergence(dem.grid.crs, x, y)

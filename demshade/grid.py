@@ -25,6 +25,7 @@ import numpy as np
 from affine import Affine
 
 from .errors import DemshadeWarning, InputError
+from .units import VERTICAL_UNITS, linear_unit, vertical_scale  # noqa: F401 - re-exported
 
 WGS84 = (6378137.0, 298.257223563)
 
@@ -173,23 +174,6 @@ def metres_per_degree(lat_deg: np.ndarray, a: float, invf: float):
     return n * np.cos(phi) * k, m * k
 
 
-#: Band unit names (GDAL ``units``, lower case) and metres per unit.
-VERTICAL_UNITS = {"m": 1.0, "metre": 1.0, "meter": 1.0, "metres": 1.0, "meters": 1.0,
-                  "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
-                  "us survey foot": 1200 / 3937, "us-ft": 1200 / 3937, "ftus": 1200 / 3937,
-                  "us_survey_foot": 1200 / 3937, "foot_us": 1200 / 3937}
-
-
-def vertical_scale(unit: str | None) -> tuple[float | None, str]:
-    """Metres per elevation unit from a band's unit name, or None if unknown/absent."""
-    if not unit:
-        return None, "no vertical unit recorded: elevations taken as metres"
-    f = VERTICAL_UNITS.get(unit.strip().lower())
-    if f is None:
-        return None, f"unknown vertical unit {unit!r}: elevations taken as metres (use --zscale)"
-    return f, f"vertical unit {unit!r} = {f:g} m"
-
-
 def _true_scale(grid: Grid):
     """Ground metres per cell, per row, measured through the CRS (centre column).
 
@@ -253,7 +237,7 @@ def cell_sizes(grid: Grid, *, min_cell: float = 1e-3, max_distortion: float = 0.
             dx = np.maximum(dx, min_cell)
         return CellSizes(dx, dy, "geographic",
                          f"metres per degree of ellipsoid a={a:.1f} 1/f={invf:.6f}, per row")
-    name, factor = crs.linear_units_factor
+    name, factor = linear_unit(crs)  # projected or engineering (LOCAL_CS)
     dx = np.full(rows, abs(t.a) * factor)
     dy = np.full(rows, abs(t.e) * factor)
     note = f"{abs(t.a):g} x {abs(t.e):g} {name} (x {factor:g} m)"

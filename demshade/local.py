@@ -115,7 +115,8 @@ def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="s
     ``dtype="uint8"`` writes gdaldem's bytes (1..255, nodata 0);
     ``"float32"`` the intensity 0..1 (nodata NaN), for combining with other
     layers. ``zfactor=None`` takes the vertical unit from the DEM (band unit,
-    else the CRS's vertical or linear unit; see :func:`demshade.units.elevation_unit`). ``scale`` (gdaldem ``-s``) replaces the ground cell sizes by
+    else the CRS's vertical or linear unit; see :func:`demshade.units.elevation_unit`),
+    or 1 with ``scale``. ``scale`` (gdaldem ``-s``) replaces the ground cell sizes by
     the pixel size times ``scale``, as gdaldem does. ``cog=True`` writes a
     Cloud Optimized GeoTIFF.
     """
@@ -135,8 +136,12 @@ def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="s
             rows = grid.shape[0]
             cells = CellSizes(np.full(rows, abs(t.a) * scale), np.full(rows, abs(t.e) * scale),
                               "given", f"pixel size x {scale:g} (gdaldem -s)")
-        zfactor, znote = resolve_zscale(zfactor, dem.dataset.units[dem.band - 1], grid.crs,
-                                        path=src, option="--zfactor")
+        if scale is not None and zfactor is None:
+            # gdaldem's arithmetic: -s gives cells in elevation units, which stay as they are
+            zfactor, znote = 1.0, "elevations as stored (-s gives the cells in their unit)"
+        else:
+            zfactor, znote = resolve_zscale(zfactor, dem.dataset.units[dem.band - 1], grid.crs,
+                                            path=src, option="--zfactor")
         model = HillshadeModel(cells, azimuth, altitude, mode, gradient, edges,
                                pixel_aspect=scale is not None)
         tiles = fixed_halo_tiles(grid.shape, tile_size, 1)
