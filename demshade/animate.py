@@ -186,7 +186,7 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
     imagery raster (the frames are then composites on its grid).
     ``progress(done, total)`` is called after each frame.
     """
-    from .composite import check_params, composite_file
+    from .composite import check_overlap, check_params, composite_file
 
     if not frames:
         raise InputError("no frames to make")
@@ -207,8 +207,8 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
                                                 d.dataset.units[d.band - 1], d.grid.crs,
                                                 path=dem)[0]
     if over is not None:
-        with rio_io.open_raster(over, "imagery"):
-            pass
+        with rio_io.open_raster(over, "imagery") as ids, rio_io.open_raster(dem, "DEM") as dds:
+            check_overlap(dds, ids, dem, over, "DEM")  # before any frame is shaded
     os.makedirs(frames_dir, exist_ok=True)
     paths = frame_paths(frames_dir, len(frames))
     shading = {k: v for k, v in sorted(shade_kwargs.items()) if k not in ("tile_size",)}

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tempfile
 
 import numpy as np
@@ -62,6 +63,64 @@ def check_params(resampling, min_light, gamma):
 
 def _real(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _crs_name(crs) -> str:
+    epsg = crs.to_epsg()
+    if epsg:
+        return f"EPSG:{epsg}"
+    m = re.match(r'\s*\w+\[\s*"([^"]+)"', crs.to_wkt())
+    return m.group(1) if m else "its CRS"
+
+
+def _extent(bounds, geographic: bool) -> str:
+    fmt = "{:.6f}" if geographic else "{:.1f}"
+    return "(" + ", ".join(fmt.format(v) for v in bounds) + ")"
+
+
+def check_overlap(ds, ids, name: str, imagery: str, what: str = "shadow map"):
+    """Refuse ``ds`` (a shadow map or DEM) that does not overlap the imagery ``ids``.
+
+    Without overlap a composite is a copy of the imagery: no error, no shadow. Both
+    extents are given in the imagery's CRS (``left, bottom, right, top``). Where the
+    extent cannot be carried into the imagery's CRS, nothing is decided here (the
+    composite then checks that some shadow lands on the imagery).
+    """
+    from rasterio.warp import transform_bounds
+
+    if ds.crs is None or ids.crs is None:
+        return
+    try:
+        b = transform_bounds(ds.crs, ids.crs, *ds.bounds, densify_pts=21)
+    except Exception:  # noqa: BLE001 - PROJ cannot carry it over: undecided here
+        return
+    if not all(math.isfinite(v) for v in b):
+        return
+    il, ib, ir, it = ids.bounds
+    il, ir, ib, it = min(il, ir), max(il, ir), min(ib, it), max(ib, it)
+    sl, sb, sr, st = b
+    sb, st = min(sb, st), max(sb, st)
+    if sl <= sr:
+        xs = [(sl, sr)]
+    else:  # across the antimeridian (transform_bounds gives west > east)
+        xs = [(sl, 180.0), (-180.0, sr)]
+    # longitudes: imagery may run past +-180 (170..190), so try the shadow a turn either way
+    turns = (-360.0, 0.0, 360.0) if ids.crs.is_geographic else (0.0,)
+    x_overlap = any(lo + k < ir and hi + k > il for lo, hi in xs for k in turns)
+    if x_overlap and sb < it and st > ib:
+        return
+    geo = ids.crs.is_geographic
+    raise InputError(f"{name}: the {what} does not overlap the imagery {imagery}: {what} "
+                     f"{_extent(b, geo)}, imagery {_extent((il, ib, ir, it), geo)} "
+                     f"(left, bottom, right, top in {_crs_name(ids.crs)}); the composite "
+                     "would be a copy of the imagery")
+
+
+def _check_landed(landed, shadow, imagery):
+    if not landed:
+        raise InputError(f"{shadow}: no cell of the shadow map lands on the imagery {imagery} "
+                         "(they overlap by less than a pixel, or only where the shadow has no "
+                         "data); the composite would be a copy of the imagery")
 
 
 def _shadow_range(shadow_ds) -> tuple[float, float]:
@@ -105,6 +164,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
         if sds.crs is None or ids.crs is None:
             raise InputError("the shadow and the imagery both need a CRS to be lined up; "
                              "set one with gdal_edit.py -a_srs")
+        check_overlap(sds, ids, shadow, imagery)
         smin, smax = _shadow_range(sds) if stretch else (0.0, 1.0)
         snd = sds.nodata
         if snd is None and sds.dtypes[0] == "uint8":
@@ -131,8 +191,12 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
                 raise InputError(f"{imagery} or {shadow}: cannot read their cells ({e}); a file "
                                  "may be truncated or corrupt") from None
 
+        landed = []  # some shadow value lands on the imagery (else: a copy of it)
+
         def _block(win):
             s = vrt.read(1, window=win)
+            if not landed and np.isfinite(s).any():
+                landed.append(True)
             if sds.dtypes[0] == "uint8":
                 s = s / np.float32(254.0)
             f = shadow_factor(s, **kw)
@@ -156,6 +220,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
         try:
             if ext in IMAGE_EXTS:
                 arr = block(Window(0, 0, ids.width, ids.height))
+                _check_landed(landed, shadow, imagery)
                 mask = ids.dataset_mask()
                 _write_image(dst, arr, mask, ids.colorinterp, ids.dtypes[0], IMAGE_EXTS[ext])
             else:
@@ -170,6 +235,7 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
                                              block(win),
                                              ids.read_masks(1, window=win) if per_dataset
                                              else None)
+                    _check_landed(landed, shadow, imagery)  # before the output is published
         finally:
             vrt.close()
         return {"grid": (ids.height, ids.width), "crs": str(ids.crs), "bands": ids.count,
@@ -240,6 +306,8 @@ def shade_onto(dem: str, imagery: str, dst: str, *, composite_kwargs=None, overw
         if ids.crs is None:
             raise InputError(f"{imagery}: the imagery has no CRS to line the shadows up with; "
                              "set one with gdal_edit.py -a_srs")
+        with rio_io.open_raster(dem, "DEM") as dds:  # no shading for imagery elsewhere
+            check_overlap(dds, ids, dem, imagery, "DEM")
     parent = os.path.dirname(os.path.abspath(dst))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".shadow.", suffix=".tif",
                                dir=parent)

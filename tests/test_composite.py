@@ -201,3 +201,116 @@ def test_internal_mask_is_kept(tmp_path):
     with rasterio.open(tmp_path / "o.tif") as o:
         assert np.array_equal(o.dataset_mask(), mask)
         assert (o.read()[:, 5:, 5:] == 50).all()
+
+
+# -- imagery that the shadows do not reach (#12 class 7) -------------------------------------
+def _moved_imagery(tmp_path, name, dx_pixels, crs=None):
+    """sample_data's rmnp imagery moved ``dx_pixels`` of its own pixels east (optionally
+    warped to ``crs`` first)."""
+    from affine import Affine
+    from rasterio.warp import calculate_default_transform
+
+    from conftest import SAMPLE
+
+    with rasterio.open(SAMPLE / "rmnp_rgb.tif") as src:
+        prof, data = src.profile, src.read()
+        if crs is not None:
+            t, w, h = calculate_default_transform(src.crs, crs, src.width, src.height,
+                                                  *src.bounds)
+            warped = np.zeros((src.count, h, w), "uint8")
+            reproject(data, warped, src_transform=src.transform, src_crs=src.crs,
+                      dst_transform=t, dst_crs=crs, resampling=Resampling.nearest)
+            prof.update(crs=crs, transform=t, width=w, height=h)
+            data = warped
+    t = prof["transform"]
+    prof["transform"] = Affine(t.a, t.b, t.c + dx_pixels * t.a, t.d, t.e, t.f)
+    path = tmp_path / name
+    with rasterio.open(path, "w", **prof) as dst:
+        dst.write(data)
+    return str(path)
+
+
+@pytest.fixture
+def sample_shadow(tmp_path, runner):
+    from conftest import SAMPLE
+
+    out = tmp_path / "s.tif"
+    res = runner.invoke(cli, ["shade", str(SAMPLE / "rmnp_dem.tif"), "-o", str(out), "-e", "20",
+                              "--lambert", "-q"])
+    assert res.exit_code == 0, res.output
+    return str(out)
+
+
+@pytest.mark.parametrize("crs", [None, "EPSG:32613"])
+def test_composite_without_overlap_names_both_extents(tmp_path, runner, sample_shadow, crs):
+    from rasterio.warp import transform_bounds
+
+    far = _moved_imagery(tmp_path, "far.tif", 2000, crs)  # ~3 degrees east of the DEM
+    for out in ("c.tif", "c.png"):
+        res = runner.invoke(cli, ["composite", sample_shadow, far, "-o", str(tmp_path / out)])
+        assert res.exit_code == 1, res.output
+        errors = [x for x in res.output.splitlines() if x.startswith("Error")]
+        assert len(errors) == 1 and "does not overlap" in errors[0], res.output
+        with rasterio.open(sample_shadow) as s, rasterio.open(far) as i:
+            geo = i.crs.is_geographic
+            fmt = "{:.6f}" if geo else "{:.1f}"
+            shadow_left = transform_bounds(s.crs, i.crs, *s.bounds, densify_pts=21)[0]
+            assert fmt.format(shadow_left) in errors[0]  # the shadow's extent, imagery's CRS
+            assert fmt.format(i.bounds.left) in errors[0]  # the imagery's extent
+            assert f"EPSG:{i.crs.to_epsg()}" in errors[0]
+    assert listdir_clean(tmp_path) == ["far.tif", "s.tif"]
+
+
+def test_partial_overlap_still_composites(tmp_path, runner, sample_shadow):
+    part = _moved_imagery(tmp_path, "part.tif", 320, "EPSG:32613")  # shares ~1/3 with the DEM
+    out = tmp_path / "c.tif"
+    res = runner.invoke(cli, ["composite", sample_shadow, part, "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    with rasterio.open(out) as c, rasterio.open(part) as i:
+        changed = (c.read() != i.read()).any(axis=0)
+        warped = _warped(sample_shadow, part)
+    assert changed.any()
+    assert not changed[np.isnan(warped)].any()  # outside the shadow map: the imagery as it was
+
+
+def test_overlap_under_a_pixel_is_refused(tmp_path, runner, sample_shadow):
+    from affine import Affine
+
+    from conftest import SAMPLE
+
+    # the imagery starts 0.3 of its pixel before the DEM's east edge: the extents touch, but
+    # no imagery pixel centre is on the shadow map
+    with rasterio.open(SAMPLE / "rmnp_rgb.tif") as src, rasterio.open(sample_shadow) as s:
+        prof, data = src.profile, src.read()
+        t = prof["transform"]
+        prof["transform"] = Affine(t.a, t.b, s.bounds.right - 0.3 * t.a, t.d, t.e, t.f)
+    sliver = tmp_path / "sliver.tif"
+    with rasterio.open(sliver, "w", **prof) as dst:
+        dst.write(data)
+    res = runner.invoke(cli, ["composite", sample_shadow, str(sliver), "-o",
+                              str(tmp_path / "c.tif")])
+    assert res.exit_code == 1 and "lands on the imagery" in res.output, res.output
+    assert listdir_clean(tmp_path) == ["s.tif", "sliver.tif"]
+
+
+def test_shade_and_animate_over_without_overlap_fail_before_shading(tmp_path, runner,
+                                                                     monkeypatch):
+    import demshade.animate
+    import demshade.api
+
+    from conftest import SAMPLE
+
+    far = _moved_imagery(tmp_path, "far.tif", -2000)
+
+    def never(*a, **k):
+        raise AssertionError("shaded before checking the overlap")
+
+    monkeypatch.setattr(demshade.api, "shade_file", never)
+    monkeypatch.setattr(demshade.animate, "shade_file", never)
+    dem = str(SAMPLE / "rmnp_dem.tif")
+    res = runner.invoke(cli, ["shade", dem, "-o", str(tmp_path / "o.tif"), "--over", far])
+    assert res.exit_code == 1 and "does not overlap" in res.output, res.output
+    res = runner.invoke(cli, ["animate", dem, "-o", str(tmp_path / "frames"), "--frames", "2",
+                              "--over", far, "--gif", str(tmp_path / "a.gif")])
+    assert res.exit_code == 1 and "does not overlap" in res.output, res.output
+    assert listdir_clean(tmp_path) == ["far.tif"]
