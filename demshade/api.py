@@ -157,10 +157,107 @@ def _nanmin(a):
     return float(np.nanmin(a))
 
 
+#: ``dry_run`` plans of rasters with more cells than this estimate the relief from overviews
+#: or GDAL statistics where the file has them, instead of reading every cell.
+PLAN_EXACT_CELLS = 1 << 24
+#: The overview an estimated plan reads: the finest with at most this many cells.
+PLAN_OVERVIEW_CELLS = 1 << 22
+
+
+def stored_statistics(dem, zscale: float):
+    """``(lowest, highest)`` elevation in metres from the band's stored GDAL statistics
+    (``STATISTICS_MINIMUM``/``MAXIMUM``, from the file or its ``.aux.xml``), or None.
+
+    Only what is already stored is read: computing statistics would read every cell.
+    """
+    tags = dem.dataset.tags(dem.band)
+    try:
+        lo, hi = float(tags["STATISTICS_MINIMUM"]), float(tags["STATISTICS_MAXIMUM"])
+    except (KeyError, ValueError):
+        return None
+    ends = sorted(((v * dem.scale + dem.offset) * zscale) for v in (lo, hi))
+    if not all(math.isfinite(v) for v in ends):
+        return None
+    return ends[0], ends[1]
+
+
+def overview_elevations(dem, zscale: float, max_cells: int = PLAN_OVERVIEW_CELLS):
+    """The finest overview of the DEM's band with at most ``max_cells`` cells, read whole:
+    ``(elevations in metres on the canonical grid, NaN = nodata; decimation factor)``, or
+    None when the band has no such overview."""
+    import rasterio
+
+    from .grid import Grid, Orientation
+
+    factors = dem.dataset.overviews(dem.band)
+    rows, cols = dem.native.shape
+    for level, f in enumerate(factors):
+        h, w = -(-rows // f), -(-cols // f)
+        if h * w > max_cells:
+            continue
+        try:
+            with rasterio.open(dem.dataset.name, overview_level=level) as ds:
+                native = Grid(ds.transform, ds.crs, (ds.height, ds.width),
+                              ds.nodatavals[dem.band - 1])
+                orient = Orientation.of(native.transform, native.shape)
+                ov = rio_io.Dem(ds, dem.band, orient.canonical(native), dem.path, native,
+                                orient)
+                z = ov.read((0, ds.height, 0, ds.width), zscale)
+        except Exception:  # noqa: BLE001 - an overview that cannot be read: plan exactly
+            return None
+        return z, f
+    return None
+
+
+def coarse_window_stats(z, shape, size):
+    """Highest elevation and the lowest of each core window of ``size`` (row-major, as
+    :func:`demshade.tiling.core_windows`), from ``z``, a coarser copy of a raster of
+    ``shape``: each window takes the coarse cells its corner falls in up to the next
+    window's."""
+    rows, cols = shape
+    h, w = z.shape
+    rs = [min(h - 1, r0 * h // rows) for r0 in range(0, rows, size)]
+    cs = [min(w - 1, c0 * w // cols) for c0 in range(0, cols, size)]
+    a = np.where(np.isnan(z), np.inf, z)
+    m = np.minimum.reduceat(np.minimum.reduceat(a, rs, axis=0), cs, axis=1)
+    m[np.isinf(m)] = np.nan
+    return float(np.nanmax(z)), m.ravel().tolist()
+
+
+def estimated_stats(dem, zscale: float):
+    """``(stats(size), note)`` for a plan that need not be exact (``dry_run``): per-window
+    lowest and overall highest elevations from an overview, with the stored statistics'
+    maximum where it is higher; or every window at the stored minimum (the largest halos
+    those statistics allow); None when the file has neither."""
+    shape = dem.grid.shape
+    st = stored_statistics(dem, zscale)
+    ov = overview_elevations(dem, zscale)
+    if ov is not None and not np.all(np.isnan(ov[0])):
+        z, f = ov
+        extra = " and the stored GDAL statistics' maximum" if st else ""
+
+        def stats(size):
+            zmax, minima = coarse_window_stats(z, shape, size)
+            return (max(zmax, st[1]) if st else zmax), minima
+
+        return stats, (f"estimate: relief from the 1/{f} overview ({z.shape[0]} x "
+                       f"{z.shape[1]} cells){extra}, not from every cell; halos, memory and "
+                       "time may differ from a real run, which reads every cell")
+    if st is not None:
+        def stats(size):
+            n = sum(1 for _ in core_windows(shape, size))
+            return st[1], [st[0]] * n
+
+        return stats, ("estimate: relief from the stored GDAL statistics (lowest "
+                       f"{st[0]:g} m, highest {st[1]:g} m) for every tile, not from every cell; "
+                       "halos may be larger than a real run's, which reads every cell")
+    return None
+
+
 def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "float32",
                creation_options: dict | None = None, overwrite: bool = False, progress=None,
                on_plan=None, when=None, tile_fn=None, tags=None, cog=False, dry_run=False,
-               scheduler=None, **kwargs) -> RunReport:
+               scheduler=None, plan_progress=None, **kwargs) -> RunReport:
     """Shade the DEM ``src`` into a georeferenced GeoTIFF ``dst``.
 
     ``dst`` may also be a list with one path per light of ``lights``: each
@@ -170,7 +267,11 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     a Cloud Optimized GeoTIFF with overviews (``creation_options`` then go
     to GDAL's COG driver). ``dry_run=True`` plans (tiles, halos, estimated
     memory and time) and returns the report without writing anything;
-    ``dst`` may then be None. ``scheduler`` runs the tiles on a Dask cluster
+    ``dst`` may then be None; on a raster of more than :data:`PLAN_EXACT_CELLS`
+    cells it takes the relief from an overview or the stored GDAL statistics
+    where the file has them (an estimate, said in the report's notes) instead
+    of reading every cell. ``plan_progress(done, total)`` is called while the
+    planning pass reads the DEM (windows read of all). ``scheduler`` runs the tiles on a Dask cluster
     (the optional extra ``demshade[dask]``): a ``distributed.Client``, a
     scheduler address (``tcp://host:8786``) or ``"local"`` for a
     ``LocalCluster`` of ``workers`` processes; results equal the local pool's.
@@ -200,13 +301,18 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     dsts = list(dst) if isinstance(dst, (list, tuple)) else [dst]
     if isinstance(dst, (list, tuple)) and len(dsts) != len(opts.lights):
         raise InputError(f"{len(dsts)} outputs for {len(opts.lights)} lights; give one per light")
-    for d in dsts:
-        if d is not None or not dry_run:
-            writing.check_output_path(d, src, overwrite)
+    if not dry_run and any(d is None for d in dsts):
+        raise InputError("no output path given; give dst (or dry_run=True)")
+    # the one write guard, before any work (see demshade.writing.guard_outputs)
+    writing.guard_outputs([(d, "geotiff") for d in dsts if d is not None], [src], overwrite)
     t0 = time.perf_counter()
     sun_note = None
     with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
         grid = dem.grid
+        if not dry_run:  # GDAL refuses a --co here, not after the shading
+            writing.check_creation(writing.output_profile(
+                grid, dtype, None, None if cog else creation_options),
+                dict(creation_options or {}) if cog else None, str(dsts[0]))
         # metres per elevation unit: --zscale, else the band's unit, the CRS's vertical or
         # linear unit, metres for geographic CRSs (a warning when it is not the metre)
         zscale, znote = resolve_zscale(opts.zscale, dem.dataset.units[dem.band - 1], grid.crs,
@@ -224,13 +330,18 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         def window_stats(size):
             """Highest elevation and lowest per core window of ``size``: one read of the DEM."""
             zmax, minima = -math.inf, []
-            for win in core_windows(grid.shape, size):
+            wins = list(core_windows(grid.shape, size))
+            for k, win in enumerate(wins):
+                if plan_progress is not None:
+                    plan_progress(k, len(wins))
                 a = dem.read(win, opts.zscale)
                 m = _nanmin(a)
                 minima.append(m)
                 if np.isfinite(m):
                     zmax = max(zmax, float(np.nanmax(a)))
                 has_nan.append(bool(np.isnan(a).any()))
+            if plan_progress is not None:
+                plan_progress(len(wins), len(wins))
             if not np.isfinite(zmax):
                 raise InputError(f"{src}: every cell is nodata; nothing to shade")
             return zmax, minima
@@ -253,6 +364,13 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
                 minima.append(math.nan if np.all(np.isnan(sub)) else float(np.nanmin(sub)))
             return blocks["zmax"], minima
 
+        estimate_note = None
+        if dry_run and grid.shape[0] * grid.shape[1] > PLAN_EXACT_CELLS:
+            # a plan is an estimate: overviews or stored statistics instead of every cell (a
+            # real run's halos always come from exact values)
+            found = estimated_stats(dem, opts.zscale)
+            if found is not None:
+                stats, estimate_note = found
         model, tiles, reach, note = plan_sized(grid.shape, cells, opts, stats)
         nodata, nd_note = writing.output_nodata(dtype, grid.nodata, any(has_nan))
         if nd_note:
@@ -260,6 +378,8 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
         halo_max = tuple(max(t.halo[k] for t in tiles) for k in range(4))
         report = RunReport(opts.describe(), grid.shape, cells.note, len(tiles), halo_max,
                            reach, output=dst, notes=[znote, note])
+        if estimate_note:
+            report.notes.insert(0, estimate_note)
         if sun_note:
             report.notes.insert(0, sun_note)
             report.sun = sun_note

@@ -96,15 +96,21 @@ def plan_tiles(shape, tile_size, tile_minima, zmax, tan_low, azimuths, dx_row, d
     """
     rows, cols = shape
     tiles = []
+    # the smallest cells of the whole raster: a ray may reach rows with other cell sizes
+    # (geographic grids); only their minima matter, taken once (a huge raster has 10^5 tiles)
+    dx_min = np.array([np.min(dx_row)], dtype=np.float64)
+    dy_min = np.array([np.min(dy_row)], dtype=np.float64)
+    halos = {}
     for idx, (core, zmin) in enumerate(zip(core_windows(shape, tile_size), tile_minima,
                                            strict=True)):
         r0, r1, c0, c1 = core
         if not np.isfinite(zmin):
             halo = (0, 0, 0, 0)
         else:
-            # the smallest cells of the whole raster: a ray may reach rows with
-            # other cell sizes (geographic grids)
-            halo = halo_cells(zmax - zmin, tan_low, azimuths, dx_row, dy_row, maxsearch)
+            halo = halos.get(zmin)
+            if halo is None:
+                halo = halos[zmin] = halo_cells(zmax - zmin, tan_low, azimuths, dx_min,
+                                                dy_min, maxsearch)
         top, bottom, left, right = (max(h, min_halo) for h in halo)
         read = (max(0, r0 - _clip(top, rows)), min(rows, r1 + _clip(bottom, rows)),
                 max(0, c0 - _clip(left, cols)), min(cols, c1 + _clip(right, cols)))
