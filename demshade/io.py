@@ -208,10 +208,10 @@ def open_dem(path: str, band: int | None = 1):
 
             # an alpha band is a mask, not a choice: a DEM with one is still one band
             data = [k + 1 for k, ci in enumerate(ds.colorinterp) if ci != ColorInterp.alpha]
-            if len(data) > 1 or not data:
+            if ds.count > 1 and len(data) != 1:
                 raise InputError(f"{path}: the raster has {ds.count} bands; choose the elevation "
                                  f"band with --band 1..{ds.count}")
-            band = data[0]
+            band = data[0] if ds.count > 1 else 1
         if not 1 <= band <= ds.count:
             raise InputError(f"{path}: band {band} does not exist (the raster has {ds.count} "
                              f"band{'s' if ds.count != 1 else ''}); choose --band 1..{ds.count}")
