@@ -94,7 +94,8 @@ def sky_file(src, dst, *, directions=16, weighting="svf", maxsearch=None, qualit
     ``curvature``, ``tile_size``, ``workers``, ``creation_options``,
     ``overwrite``, ``progress``, ``on_plan``, ``cog``).
     """
-    io_keys = {"band", "dtype", "creation_options", "overwrite", "progress", "on_plan", "cog"}
+    io_keys = {"band", "dtype", "creation_options", "overwrite", "progress", "on_plan", "cog",
+               "plan_progress", "dry_run"}
     io_kw = {k: v for k, v in kwargs.items() if k in io_keys}
     kw, azimuths = _options(directions, maxsearch, quality, method, weighting,
                             **{k: v for k, v in kwargs.items() if k not in io_keys})

@@ -154,6 +154,7 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         if bar is not None:
             bar.update(done - bar.n)
 
+    kwargs["plan_progress"] = planning_bar(quiet)
     if dry_run:
         report = api.shade_file(dem, output, band=band, dtype=dtype, overwrite=overwrite,
                                 when=when, dry_run=True, **kwargs)
@@ -190,6 +191,27 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)
     if as_json:
         emit_json(report, {"dem": dem, "over": over})
+
+
+def planning_bar(quiet: bool):
+    """A ``plan_progress(done, total)`` callback: a progress bar on stderr over the
+    planning pass's read of the DEM (every cell, on a huge raster minutes), shown only on
+    a terminal, without ``-q``, and once the pass has run for half a second."""
+    state = {}
+
+    def plan_progress(done, total):
+        if quiet or not sys.stderr.isatty():
+            return
+        bar = state.get("bar")
+        if bar is None:
+            from tqdm import tqdm
+            bar = state["bar"] = tqdm(total=total, unit="window", desc="reading the DEM to plan",
+                                      file=sys.stderr, leave=False, delay=0.5)
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    return plan_progress
 
 
 def print_plan(report):
