@@ -20,7 +20,6 @@ import json
 import math
 import os
 import re
-import tempfile
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 
@@ -196,8 +195,11 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
     ck = {"resampling": "bilinear", "min_light": 0.0, "gamma": 1.0, **(composite_kwargs or {})}
     check_params(ck["resampling"], ck["min_light"], ck["gamma"])
     resolve_options(**shade_kwargs, workers=workers)  # fail early on bad options
-    if os.path.exists(frames_dir) and not os.path.isdir(frames_dir):
+    if os.path.lexists(frames_dir) and not os.path.isdir(frames_dir):
         raise OutputError(f"{frames_dir}: exists and is not a directory; give a frames folder")
+    paths = frame_paths(frames_dir, len(frames))
+    # the one write guard: no frame is an input or a device (existing frames: --resume)
+    writing.guard_outputs([(p, "frame") for p in paths], [dem, over], overwrite)
     from .grid import cell_sizes
     from .units import resolve_zscale
     with rio_io.open_dem(dem, band) as d:  # a bad DEM fails here, before any folder is made
@@ -210,7 +212,6 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
         with rio_io.open_raster(over, "imagery") as ids, rio_io.open_raster(dem, "DEM") as dds:
             check_overlap(dds, ids, dem, over, "DEM")  # before any frame is shaded
     os.makedirs(frames_dir, exist_ok=True)
-    paths = frame_paths(frames_dir, len(frames))
     shading = {k: v for k, v in sorted(shade_kwargs.items()) if k not in ("tile_size",)}
     shading["dtype"] = dtype
     over_key = None if over is None else {"imagery": os.path.abspath(over), **ck}
@@ -240,9 +241,7 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
                        creation_options=creation_options, overwrite=True, workers=inner,
                        tags={paths[k]: {FRAME_TAG: tags[k]} for k in ks}, **shade_kwargs)
             return ks
-        fd, tmp0 = tempfile.mkstemp(prefix=".frame.", suffix=".tif", dir=frames_dir)
-        os.close(fd)
-        tmps = [tmp0] + [tmp0[:-4] + f".{n}.tif" for n in range(1, len(ks))]
+        tmps = [writing.new_temp(os.path.join(frames_dir, "frame"), ".tif") for _ in ks]
         try:
             shade_file(dem, tmps, lights=lights, band=band, dtype=dtype, overwrite=True,
                        workers=inner, **shade_kwargs)
@@ -252,8 +251,7 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
                                **ck)
         finally:
             for tmp in tmps:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
+                writing.discard(tmp)
         return ks
 
     done = len(frames) - len(todo)
@@ -330,23 +328,17 @@ def _label(img, text):
     return img
 
 
-def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0, size=800,
-                    label=False, kind=None):
-    """Assemble frame GeoTIFFs into ``dst``: GIF, WebP or APNG (pillow), or MP4.
-
-    ``kind`` is one of ``gif``, ``webp``, ``apng``, ``mp4`` (default: from the
-    extension). MP4 needs the optional extra ``demshade[video]`` (imageio with
-    ffmpeg). Written to a temporary file and renamed.
-    """
-    kind = kind or os.path.splitext(dst)[1].lower().lstrip(".")
-    if kind == "png":
-        kind = "apng"
+def animation_kind(dst: str, kind: str | None = None) -> str:
+    """The animation kind of ``dst`` (``gif``, ``webp``, ``apng``, ``mp4``; default from the
+    extension), checked before any frame is made: the extension must name it
+    (:data:`demshade.writing.KINDS`) and MP4 needs its optional extra."""
+    ext = os.path.splitext(dst)[1].lower().lstrip(".")
+    kind = kind or {"png": "apng"}.get(ext, ext)
     if kind not in (*ANIMATION_FORMATS, "mp4"):
         raise OutputError(f"{dst}: unknown animation type {kind!r}; use .gif, .webp, .png "
                           "(APNG) or .mp4")
-    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) \
-            or not (math.isfinite(fps) and fps > 0):
-        raise InputError(f"fps must be a positive, finite number, got {fps!r}")
+    if os.path.splitext(dst)[1].lower() not in writing.KINDS[kind][0]:
+        raise OutputError(f"{dst}: {writing.KINDS[kind][2]}")
     if kind == "mp4":
         try:
             import imageio.v3 as iio  # noqa: F401
@@ -355,6 +347,23 @@ def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0
             raise InputError("MP4 output needs the optional video extra: pip install "
                              "'demshade[video]' (imageio with ffmpeg), or use --gif/--webp") \
                 from None
+    return kind
+
+
+def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0, size=800,
+                    label=False, kind=None, overwrite=True):
+    """Assemble frame GeoTIFFs into ``dst``: GIF, WebP or APNG (pillow), or MP4.
+
+    ``kind`` is one of ``gif``, ``webp``, ``apng``, ``mp4`` (default: from the
+    extension, which must name it). MP4 needs the optional extra ``demshade[video]``
+    (imageio with ffmpeg). Written to a temporary file and published
+    (``overwrite=False``: never over a file that appeared meanwhile).
+    """
+    kind = animation_kind(dst, kind)
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(fps) and fps > 0):
+        raise InputError(f"fps must be a positive, finite number, got {fps!r}")
+    writing.guard_outputs([(dst, kind)], paths, overwrite=True)
     stretch = image_stretch(paths[0]) if paths else None
     imgs = []
     for path, frame in zip(paths, frames, strict=True):
@@ -362,8 +371,8 @@ def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0
         if label:
             img = _label(img, frame.label)
         imgs.append(img)
-    with writing.atomic_file(dst, "animation",
-                            suffix=".part" + (".mp4" if kind == "mp4" else "")) as tmp:
+    with writing.atomic_file(dst, "animation", suffix=".part" + (".mp4" if kind == "mp4" else ""),
+                             overwrite=overwrite) as tmp:
         if kind == "mp4":
             import imageio.v3 as iio
             arrs = [np.asarray(im.convert("RGB")) for im in imgs]

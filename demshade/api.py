@@ -405,7 +405,7 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
             tiles_to_files(dem, dsts, tiles, compute_each, dtype=dtype, nodata=nodata,
                            creation_options=creation_options, zscale=opts.zscale,
                            workers=opts.workers, progress=progress, encode=encode, tags=tags,
-                           cog=cog, runner=runner)
+                           cog=cog, runner=runner, overwrite=overwrite)
         finally:
             if runner is not None:
                 runner.close()
@@ -414,7 +414,7 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
 
 
 def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, zscale, workers,
-                  progress=None, encode=None, cog=False):
+                  progress=None, encode=None, cog=False, overwrite=True):
     """Run ``compute(z, tile)`` over ``tiles`` of ``dem`` into a new GeoTIFF ``dst``.
 
     The output has ``dem``'s grid; ``compute`` returns float32 with NaN for
@@ -423,11 +423,12 @@ def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, 
     """
     tiles_to_files(dem, [dst], tiles, lambda z, t: [compute(z, t)], dtype=dtype, nodata=nodata,
                    creation_options=creation_options, zscale=zscale, workers=workers,
-                   progress=progress, encode=encode, cog=cog)
+                   progress=progress, encode=encode, cog=cog, overwrite=overwrite)
 
 
 def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_options, zscale,
-                   workers, progress=None, encode=None, tags=None, cog=False, runner=None):
+                   workers, progress=None, encode=None, tags=None, cog=False, runner=None,
+                   overwrite=True):
     """:func:`tiles_to_file` for several outputs: ``compute_each`` returns one array per
     output. All are written atomically and published only when every one is complete;
     ``tags`` (one dict per output, or None) are written as GeoTIFF metadata.
@@ -443,7 +444,8 @@ def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_op
     cog_opts = dict(creation_options or {}) if cog else None
     with contextlib.ExitStack() as stack:
         sinks = [stack.enter_context(writing.AtomicRaster(
-            d, profile, tags=tags.get(d) if isinstance(tags, dict) else None, cog=cog_opts))
+            d, profile, tags=tags.get(d) if isinstance(tags, dict) else None, cog=cog_opts,
+            overwrite=overwrite))
             for d in dsts]
 
         def write(tile, datas):

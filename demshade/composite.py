@@ -25,13 +25,12 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 
 import numpy as np
 
 from . import io as rio_io
 from . import writing
-from .errors import InputError, OutputError
+from .errors import InputError
 
 RESAMPLING = ("nearest", "bilinear", "cubic", "cubic_spline", "lanczos", "average")
 IMAGE_EXTS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".webp": "WEBP"}
@@ -152,15 +151,12 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
     from rasterio.windows import Window
 
     check_params(resampling, min_light, gamma)
-    writing.check_output_path(dst, imagery, overwrite)
-    if os.path.exists(shadow) and os.path.exists(dst) and os.path.samefile(shadow, dst):
-        raise OutputError(f"{dst}: the output is the shadow input; choose another output path")
+    writing.guard_outputs([(dst, "composite")], [shadow, imagery], overwrite)
     ext = os.path.splitext(dst)[1].lower()
-    if dst != "-" and ext not in IMAGE_EXTS and ext not in (".tif", ".tiff"):
-        raise OutputError(f"{dst}: unknown output type {ext or '(no extension)'}; use .tif for "
-                          "a GeoTIFF or .png, .jpg, .webp for an image")
     with rio_io.bounded_cache(), rio_io.open_raster(shadow, "shadow") as sds, \
             rio_io.open_raster(imagery, "imagery") as ids:
+        if ext not in IMAGE_EXTS:  # GDAL refuses the --co here, before any work
+            writing.check_creation(writing.output_profile_like(ids, creation_options), None, dst)
         if sds.crs is None or ids.crs is None:
             raise InputError("the shadow and the imagery both need a CRS to be lined up; "
                              "set one with gdal_edit.py -a_srs")
@@ -222,11 +218,13 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
                 arr = block(Window(0, 0, ids.width, ids.height))
                 _check_landed(landed, shadow, imagery)
                 mask = ids.dataset_mask()
-                _write_image(dst, arr, mask, ids.colorinterp, ids.dtypes[0], IMAGE_EXTS[ext])
+                _write_image(dst, arr, mask, ids.colorinterp, ids.dtypes[0], IMAGE_EXTS[ext],
+                             overwrite)
             else:
                 profile = writing.output_profile_like(ids, creation_options)
                 with writing.AtomicRaster(dst, profile, count=ids.count,
-                                         colorinterp=ids.colorinterp, tags=tags) as sink:
+                                         colorinterp=ids.colorinterp, tags=tags,
+                                         overwrite=overwrite) as sink:
                     for r0 in range(0, ids.height, BLOCK):
                         for c0 in range(0, ids.width, BLOCK):
                             win = Window(c0, r0, min(BLOCK, ids.width - c0),
@@ -282,10 +280,10 @@ def to_image(data: np.ndarray, valid: np.ndarray, dtype: str, stretch=None, alph
     return im
 
 
-def _write_image(dst, arr, mask, colorinterp, dtype, fmt):
+def _write_image(dst, arr, mask, colorinterp, dtype, fmt, overwrite=True):
     """Bands to an 8-bit PNG/JPEG/WebP (:func:`to_image`), nodata transparent but in JPEG."""
     im = to_image(arr[colour_bands(colorinterp)], mask > 0, dtype, alpha=fmt != "JPEG")
-    with writing.atomic_file(dst, "image") as tmp:
+    with writing.atomic_file(dst, "image", overwrite=overwrite) as tmp:
         im.save(tmp, format=fmt)
 
 
@@ -301,22 +299,18 @@ def shade_onto(dem: str, imagery: str, dst: str, *, composite_kwargs=None, overw
 
     ck = {"resampling": "bilinear", "min_light": 0.0, "gamma": 1.0, **(composite_kwargs or {})}
     check_params(ck["resampling"], ck["min_light"], ck["gamma"])
-    writing.check_output_path(dst, imagery, overwrite)
+    writing.guard_outputs([(dst, "composite")], [dem, imagery], overwrite)
     with rio_io.open_raster(imagery, "imagery") as ids:  # fail before the shading, not after
         if ids.crs is None:
             raise InputError(f"{imagery}: the imagery has no CRS to line the shadows up with; "
                              "set one with gdal_edit.py -a_srs")
         with rio_io.open_raster(dem, "DEM") as dds:  # no shading for imagery elsewhere
             check_overlap(dds, ids, dem, imagery, "DEM")
-    parent = os.path.dirname(os.path.abspath(dst))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".shadow.", suffix=".tif",
-                               dir=parent)
-    os.close(fd)
+    tmp = writing.new_temp(dst, ".shadow.tif")  # beside dst (-: the temp folder)
     try:
         report = shade_file(dem, tmp, overwrite=True, **shade_kwargs)
         composite_file(tmp, imagery, dst, overwrite=overwrite, **(composite_kwargs or {}))
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        writing.discard(tmp)
     report.output = dst
     return report

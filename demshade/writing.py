@@ -1,18 +1,41 @@
 """Raster and image output: the one write guard and atomic temp-then-rename for every file.
 
-Every file demshade writes goes to a hidden temporary file beside the target
-that is published (renamed) only when it is complete, so a failure never leaves
-a partial output; COG copies, stdout, GeoTIFF profiles and quicklooks are here.
+Every file demshade writes goes through here:
+
+- :func:`guard_outputs` is the one rule for what may be written, checked before any
+  work starts: not an input of the run (real paths and inodes, the archive behind a
+  ``/vsizip/`` path, a VRT's sources), not another output of the same run, not an
+  existing file without ``overwrite``, only regular files (``-`` is stdout), and an
+  extension that says what is written.
+- Each file is written to a hidden temporary file beside its target,
+  ``.NAME.demshade-HOST-PID-RANDOM.part``, and published only when complete:
+  renamed over the target with ``overwrite``, else linked so that a file that
+  appeared meanwhile is never replaced (:func:`publish`). A failure, Ctrl-C or a
+  signal the CLI turns into an exception removes it; a temporary file that a killed
+  run left behind is removed by the next run on that target (:func:`sweep_stale`).
+- GDAL errors while creating, writing, closing or copying to a COG are failures
+  (:func:`gdal_errors`), and a GeoTIFF whose blocks GDAL did not write is refused
+  (GDAL's compression threads report failures only on stderr).
+
+No function here installs signal handlers or prints.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
+import logging
 import math
 import os
+import re
 import shutil
+import socket
+import stat
 import sys
 import tempfile
+import threading
+import uuid
 
 import numpy as np
 import rasterio
@@ -22,6 +45,14 @@ from rasterio.windows import Window
 from .errors import InputError, OutputError
 from .grid import Grid
 from .io import _first_line
+
+try:  # rasterio's GDAL error classes are not RasterioErrors
+    from rasterio._err import CPLE_BaseError
+except ImportError:  # pragma: no cover - a rasterio without it
+    CPLE_BaseError = RasterioError
+
+#: what a failed GDAL call raises through rasterio
+GDAL_FAILURES = (RasterioError, CPLE_BaseError)
 
 #: GeoTIFF defaults. DEFLATE (readable everywhere) at level 1: measured on a shaded 10^7-cell
 #: scene, 3.7x faster to write than level 6 with the floating-point predictor, and smaller
@@ -48,112 +79,6 @@ def output_profile_like(ds, creation: dict | None = None) -> dict:
 #: COG defaults: 512 blocks, DEFLATE, overviews by averaging (intensities average well).
 COG_DEFAULTS = {"compress": "DEFLATE", "blocksize": "512", "overview_resampling": "AVERAGE",
                 "bigtiff": "IF_SAFER"}
-
-
-@contextlib.contextmanager
-def gdal_complaints():
-    """Collect GDAL's warnings about creation options (a bad ``--co`` is only a warning to
-    GDAL, which then silently writes something else)."""
-    import logging
-
-    said = []
-
-    class Catch(logging.Handler):
-        def emit(self, record):
-            msg = record.getMessage()
-            if "creation option" in msg or "value not recognised" in msg:
-                said.append(msg.split(" in ", 1)[-1].strip())
-
-    log = logging.getLogger("rasterio._env")
-    handler = Catch(logging.WARNING)
-    log.addHandler(handler)
-    try:
-        yield said
-    finally:
-        log.removeHandler(handler)
-
-
-def to_cog(tmp: str, options: dict, dtype: str) -> str:
-    """Copy the finished GeoTIFF ``tmp`` to a Cloud Optimized GeoTIFF (GDAL's COG driver,
-    with overviews); remove ``tmp`` and return the new temporary path."""
-    from rasterio.shutil import copy as rio_copy
-
-    opts = dict(COG_DEFAULTS)
-    opts["predictor"] = "FLOATING_POINT" if dtype.startswith("float") else "YES"
-    opts.update({k.lower(): v for k, v in options.items()})
-    out = tmp[:-5] + ".cog.part" if tmp.endswith(".part") else tmp + ".cog"
-    try:
-        with gdal_complaints() as said:
-            rio_copy(tmp, out, driver="COG", **opts)
-        if said:
-            raise OutputError(f"GDAL's COG driver refused a creation option ({said[0]}); fix or "
-                              "drop that --co")
-    except (RasterioError, ValueError) as e:
-        if os.path.exists(out):
-            os.unlink(out)
-        raise OutputError(f"cannot write the COG ({_first_line(e)}); check --co options") from None
-    except OutputError:
-        if os.path.exists(out):
-            os.unlink(out)
-        raise
-    finally:
-        os.unlink(tmp)
-    return out
-
-
-def to_stdout(tmp: str):
-    """Copy a finished file to stdout (the whole file or nothing reaches the pipe) and remove it."""
-    try:
-        with open(tmp, "rb") as fh:
-            shutil.copyfileobj(fh, sys.stdout.buffer, 1 << 20)
-        sys.stdout.buffer.flush()
-    finally:
-        os.unlink(tmp)
-
-
-@contextlib.contextmanager
-def atomic_file(dst: str, what: str, suffix: str = ".part"):
-    """Yield a hidden temporary path beside ``dst``; rename it over ``dst`` on success.
-
-    On any error the temporary file is removed and ``dst`` is left as it was;
-    ``OSError`` and ``ValueError`` (what pillow and imageio raise) become one
-    :class:`OutputError` naming ``what`` was being written.
-    """
-    parent = os.path.dirname(os.path.abspath(dst))
-    if not os.path.isdir(parent):
-        raise OutputError(f"{dst}: the directory {parent} does not exist; create it first")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(dst) + ".", suffix=suffix,
-                                   dir=parent)
-    except OSError as e:
-        raise OutputError(f"{dst}: cannot write in {parent} ({e.strerror}); choose a writable "
-                          "location") from None
-    os.close(fd)
-    try:
-        yield tmp
-        _publish(tmp, dst)
-    except (OSError, ValueError) as e:
-        raise OutputError(f"{dst}: cannot write the {what} ({e})") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def publish(tmp: str, dst: str):
-    """Rename a finished temporary file over ``dst`` with normal permissions."""
-    _publish(tmp, dst)
-
-
-def _publish(tmp: str, dst: str):
-    """Give the finished temporary file normal permissions and rename it over ``dst``.
-
-    ``mkstemp`` makes private (0600) files; an output should get what any new
-    file gets: 0666 less the umask.
-    """
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o666 & ~mask)
-    os.replace(tmp, dst)
 
 
 def output_nodata(dtype: str, input_nodata, has_nan: bool):
@@ -199,69 +124,681 @@ def output_profile(grid: Grid, dtype: str, nodata, creation: dict | None = None)
     return prof
 
 
-def check_output_path(dst: str, src: str | None, overwrite: bool):
-    """Refuse to clobber: existing output without ``overwrite``, or the input itself."""
+
+
+# -- the write guard -------------------------------------------------------------------
+
+#: what each kind of output may be called: extensions, whether ``-`` (stdout) may stand
+#: for it, and the hint a refusal gives
+KINDS = {
+    "geotiff": ((".tif", ".tiff"), True, "it is a GeoTIFF: name it .tif or .tiff, or - for "
+                                         "stdout"),
+    "composite": ((".tif", ".tiff", ".png", ".jpg", ".jpeg", ".webp"), True,
+                  "use .tif for a GeoTIFF or .png, .jpg, .webp for an image"),
+    "quicklook": ((".png", ".jpg", ".jpeg", ".webp"), False,
+                  "a quicklook is a .png, .jpg or .webp image"),
+    "gif": ((".gif",), False, "--gif writes a GIF: name it .gif"),
+    "webp": ((".webp",), False, "--webp writes a WebP: name it .webp"),
+    "apng": ((".png", ".apng"), False, "--apng writes an animated PNG: name it .png or .apng"),
+    "mp4": ((".mp4",), False, "--mp4 writes an MP4 video: name it .mp4"),
+    "frame": ((".tif",), False, "frames are GeoTIFFs"),
+}
+#: kinds whose existing files the caller handles (animate's --resume), and whose folder
+#: the caller makes
+_EXISTS_HANDLED = _FOLDER_MADE = {"frame"}
+
+
+def guard_outputs(outputs, inputs=(), overwrite: bool = False):
+    """Refuse, before any work, every output of a run that must not be written.
+
+    ``outputs``: ``(path, kind)`` pairs (kind one of :data:`KINDS`; a bare path is a
+    ``"geotiff"``; ``None`` paths are skipped). ``inputs``: the paths the run reads.
+    :class:`OutputError` (one line, naming the path and what to do) when an output
+
+    - has an extension that is not its kind's (``-o s.png`` for a GeoTIFF), or is ``-``
+      where stdout cannot take it, or is a GDAL virtual path (``/vsi...``);
+    - is a directory, or exists and is not a regular file (a device, FIFO or socket:
+      demshade publishes by rename, which would replace the node);
+    - is an input of the run, or a file an input reads (the archive behind
+      ``/vsizip/``, ``/vsitar/``, ``/vsigzip/``, a VRT's sources, an external mask),
+      by real path and inode, so links and symlinks are caught too;
+    - is the same file as another output of the run;
+    - exists (a symlink counts, dangling or not) and ``overwrite`` is false;
+    - is in a folder that does not exist or cannot be written.
+    """
+    ids = input_identities(inputs)
+    seen: dict = {}
+    stdout = None
+    for item in outputs:
+        path, kind = (item, "geotiff") if isinstance(item, str) or item is None else item
+        if path is None:
+            continue
+        exts, dash_ok, hint = KINDS[kind]
+        if path == "-":
+            if not dash_ok:
+                raise OutputError(f"-: this output cannot go to stdout; {hint}")
+            if stdout is not None:
+                raise OutputError("-: two outputs of this run go to stdout; write one to a file")
+            stdout = path
+            continue
+        path = os.fspath(path)
+        if path.startswith("/vsi") or re.match(r"^[a-z][a-z0-9+]*://", path):
+            raise OutputError(f"{path}: demshade writes local files, not GDAL virtual paths; "
+                              "write a file and copy it there")
+        ext = os.path.splitext(path)[1].lower()
+        if ext not in exts:
+            raise OutputError(f"{path}: {'no extension' if not ext else 'the extension ' + ext} "
+                              f"does not name what is written; {hint}")
+        if os.path.isdir(path):
+            raise OutputError(f"{path}: is a directory; give an output file name")
+        exists = os.path.lexists(path)
+        st = _stat(path)
+        if st is not None and not stat.S_ISREG(st.st_mode):
+            raise OutputError(f"{path}: is not a regular file (a device, FIFO or socket); "
+                              "demshade writes only regular files: give a file path")
+        if st is not None and (st.st_dev, st.st_ino) in ids:
+            src = ids[(st.st_dev, st.st_ino)]
+            raise OutputError(f"{path}: the output is the input{_reads(src, path)}; choose "
+                              "another output path")
+        keys = {("path", os.path.normcase(os.path.realpath(path)))}
+        if st is not None:
+            keys.add(("inode", st.st_dev, st.st_ino))
+        for key in keys:
+            if key in seen:
+                raise OutputError(f"{path}: is also {seen[key]}, another output of this run; "
+                                  "give each output its own path")
+        for key in keys:
+            seen[key] = path
+        if exists and not overwrite and kind not in _EXISTS_HANDLED:
+            raise OutputError(f"{path}: already exists; use --overwrite to replace it")
+        parent = os.path.dirname(os.path.abspath(path))
+        if os.path.lexists(parent) and not os.path.isdir(parent):
+            raise OutputError(f"{parent}: exists and is not a directory; give "
+                              f"{'a frames folder' if kind == 'frame' else 'a folder'}")
+        if kind in _FOLDER_MADE:
+            continue
+        if not os.path.isdir(parent):
+            raise OutputError(f"{path}: the directory {parent} does not exist; create it first")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise OutputError(f"{path}: cannot write in {parent}; choose a writable location")
+
+
+def check_output_path(dst: str, src: str | None, overwrite: bool, kind: str = "geotiff"):
+    """:func:`guard_outputs` for one output and one input."""
+    guard_outputs([(dst, kind)], [src] if src else [], overwrite)
+
+
+def _reads(src: str, path: str) -> str:
+    return "" if os.path.abspath(src) == os.path.abspath(path) else f" ({src} reads it)"
+
+
+def _stat(path: str):
+    try:
+        return os.stat(path)
+    except (OSError, ValueError):
+        return None
+
+
+def input_identities(inputs) -> dict:
+    """``{(st_dev, st_ino): input}`` for every local file the ``inputs`` read.
+
+    A path's own file; for ``/vsizip/``, ``/vsitar/``, ``/vsigzip/`` (and any other
+    ``/vsi`` handler over a local file) the archive; the files GDAL lists for the
+    dataset (a VRT's sources, recursively; sidecars such as ``.msk`` and ``.aux.xml``);
+    for ``-`` the file redirected to stdin, if it is one.
+    """
+    ids: dict = {}
+
+    def add(local, label):
+        st = _stat(local) if local else None
+        if st is not None and stat.S_ISREG(st.st_mode):
+            ids.setdefault((st.st_dev, st.st_ino), label)
+
+    for src in inputs or ():
+        if src is None:
+            continue
+        src = os.fspath(src)
+        if src == "-":
+            with contextlib.suppress(OSError):
+                st = os.fstat(0)
+                if stat.S_ISREG(st.st_mode):
+                    ids.setdefault((st.st_dev, st.st_ino), "stdin")
+            continue
+        add(local_file(src), src)
+        for f in _dataset_files(src):
+            add(local_file(f), src)
+    return ids
+
+
+def local_file(path: str) -> str | None:
+    """The local file behind ``path``: itself, or the archive or file under a ``/vsi``
+    prefix (``/vsizip//data/d.zip/dem.tif`` -> ``/data/d.zip``); None for
+    network and in-memory paths."""
+    if not path.startswith("/vsi"):
+        return path
+    m = re.match(r"^/vsi[a-z0-9_]+/(.*)$", path, re.S)
+    if not m:
+        return None
+    rest = m.group(1)
+    if rest.startswith("/vsi"):
+        return local_file(rest)
+    if rest.startswith("{") and "}" in rest:
+        return rest[1:rest.index("}")]
+    parts = rest.split("/")
+    for k in range(len(parts), 0, -1):
+        cand = "/".join(parts[:k])
+        if cand and os.path.isfile(cand):
+            return cand
+    return None
+
+
+def _dataset_files(src: str, depth: int = 0, seen=None) -> list[str]:
+    """The files GDAL says ``src`` reads (``GetFileList``), nested VRTs followed."""
+    seen = set() if seen is None else seen
+    if depth > 16 or src in seen:
+        return []
+    seen.add(src)
+    try:
+        with rasterio.Env(), rasterio.open(src) as ds:
+            files = list(ds.files or ())
+    except Exception:  # noqa: BLE001 - an unreadable input is reported when it is opened
+        return []
+    out = list(files)
+    for f in files:
+        if f != src and f.lower().endswith(".vrt"):
+            out += _dataset_files(f, depth + 1, seen)
+    return out
+
+
+# -- temporary files and publishing ------------------------------------------------------
+
+#: the mark in every temporary name (``.NAME.demshade-HOST-PID-RANDOM.part``)
+TEMP_MARK = ".demshade-"
+_HOST = re.sub(r"[^A-Za-z0-9]", "", socket.gethostname())[:24] or "host"
+_LIVE: set = set()  # temporary files of this process not yet published or removed
+
+
+def _temp_name(dst: str) -> tuple[str, str]:
     if dst == "-":
-        return
-    if src and src != "-" and os.path.exists(src) and os.path.exists(dst) \
-            and os.path.samefile(src, dst):
-        raise OutputError(f"{dst}: the output is the input; choose another output path")
-    if os.path.isdir(dst):
-        raise OutputError(f"{dst}: is a directory; give an output file name")
-    if os.path.exists(dst) and not overwrite:
-        raise OutputError(f"{dst}: already exists; use --overwrite to replace it")
-    parent = os.path.dirname(os.path.abspath(dst))
+        return tempfile.gettempdir(), "stdout"
+    return os.path.dirname(os.path.abspath(dst)), os.path.basename(dst)[:120]
+
+
+def new_temp(dst: str, suffix: str = ".part") -> str:
+    """Create an empty hidden temporary file for ``dst`` beside it (``-``: in the temp
+    folder) after removing stale ones (:func:`sweep_stale`); its path."""
+    parent, name = _temp_name(dst)
     if not os.path.isdir(parent):
         raise OutputError(f"{dst}: the directory {parent} does not exist; create it first")
-    if not os.access(parent, os.W_OK):
-        raise OutputError(f"{dst}: cannot write in {parent}; choose a writable location")
+    sweep_stale(dst)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}{TEMP_MARK}{_HOST}-{os.getpid()}-",
+                                   suffix=suffix, dir=parent)
+    except OSError as e:
+        raise OutputError(f"{dst}: cannot write in {parent} ({e.strerror}); choose a writable "
+                          "location") from None
+    os.close(fd)
+    _LIVE.add(tmp)
+    return tmp
+
+
+def discard(path: str | None):
+    """Remove a temporary file (if it is still there)."""
+    if not path:
+        return
+    _LIVE.discard(path)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path)
+
+
+def remove_live_temps():
+    """Remove every temporary file this process still holds (the CLI calls this when a
+    signal ends a run, in case a writer had no chance to clean up)."""
+    for path in list(_LIVE):
+        discard(path)
+
+
+def sweep_stale(dst: str) -> list[str]:
+    """Remove temporary files of ``dst`` left by demshade runs on this host that are no
+    longer alive (killed with SIGKILL, or a crash); only names demshade makes."""
+    parent, name = _temp_name(dst)
+    prefix = f".{name}{TEMP_MARK}"
+    removed = []
+    try:
+        entries = os.listdir(parent)
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.startswith(prefix):
+            continue
+        m = re.match(r"([A-Za-z0-9]*)-(\d+)-[a-z0-9_]{8}", entry[len(prefix):])
+        if not m or m.group(1) != _HOST or _alive(int(m.group(2))):
+            continue
+        path = os.path.join(parent, entry)
+        try:
+            if stat.S_ISREG(os.lstat(path).st_mode):
+                os.unlink(path)
+                removed.append(path)
+        except OSError:
+            pass
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # PermissionError: alive, another user's
+        return True
+    return True
+
+
+def publish(tmp: str, dst: str, overwrite: bool = True):
+    """Give the finished temporary file normal permissions and move it to ``dst``.
+
+    With ``overwrite`` it is renamed over ``dst``. Without, a file at ``dst`` is never
+    replaced, even one that appeared while the run worked (another run writing the
+    same target): ``renameat2(RENAME_NOREPLACE)`` where the kernel has it, else a hard
+    link then unlink, else (file systems without hard links) a check then a rename.
+    """
+    os.chmod(tmp, 0o666 & ~_umask())
+    if overwrite:
+        os.replace(tmp, dst)
+    else:
+        try:
+            _rename_noreplace(tmp, dst)
+        except FileExistsError:
+            raise OutputError(f"{dst}: appeared while demshade was working (another run "
+                              "writing it?); it was left as it is; use --overwrite to "
+                              "replace it") from None
+    _LIVE.discard(tmp)
+
+
+_UMASK = []
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where Linux allows (threads)."""
+    if not _UMASK:
+        try:
+            with open("/proc/self/status") as fh:
+                m = re.search(r"^Umask:\s*([0-7]+)", fh.read(), re.M)
+            mask = int(m.group(1), 8)
+        except (OSError, AttributeError):
+            mask = os.umask(0)
+            os.umask(mask)
+        _UMASK.append(mask)
+    return _UMASK[0]
+
+
+_RENAMEAT2 = []
+
+
+def _renameat2():
+    if not _RENAMEAT2:
+        fn = None
+        if sys.platform.startswith("linux"):
+            try:
+                fn = ctypes.CDLL(None, use_errno=True).renameat2
+                fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                               ctypes.c_uint]
+                fn.restype = ctypes.c_int
+            except (OSError, AttributeError):
+                fn = None
+        _RENAMEAT2.append(fn)
+    return _RENAMEAT2[0]
+
+
+_NO_SUPPORT = {errno.EINVAL, errno.ENOSYS, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EPERM,
+               errno.EXDEV, errno.EMLINK}
+
+
+def _rename_noreplace(src: str, dst: str):
+    """Rename ``src`` to ``dst``; ``FileExistsError`` if ``dst`` exists, never replacing it."""
+    fn = _renameat2()
+    if fn is not None:
+        AT_FDCWD, RENAME_NOREPLACE = -100, 1
+        if fn(AT_FDCWD, os.fsencode(src), AT_FDCWD, os.fsencode(dst), RENAME_NOREPLACE) == 0:
+            return
+        err = ctypes.get_errno()
+        if err == errno.EEXIST:
+            raise FileExistsError(err, os.strerror(err), dst)
+        if err not in _NO_SUPPORT:
+            raise OSError(err, os.strerror(err), dst)
+    try:
+        os.link(src, dst)
+    except FileExistsError:
+        raise
+    except OSError as e:
+        if e.errno not in _NO_SUPPORT and e.errno != errno.EACCES:
+            raise
+        if os.path.lexists(dst):  # no hard links here: check, then rename
+            raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST), dst) from None
+        os.rename(src, dst)
+        return
+    os.unlink(src)
+
+
+# -- GDAL errors -------------------------------------------------------------------------
+
+_CAPTURE_LOCK = threading.Lock()
+_CAPTURES: list = []
+_SAVED_LEVEL: list = []
+_SIGNALLED = re.compile(r"GDAL signalled an error: err_no=\d+, msg=(.*)$", re.S)
+
+
+class _GdalLog(logging.Handler):
+    """Collects the errors GDAL reports through rasterio's loggers, for every capture."""
+
+    def emit(self, record):
+        try:
+            msg = record.getMessage()
+        except Exception:  # noqa: BLE001 - a malformed record is no error of ours
+            return
+        m = _SIGNALLED.search(msg)
+        if m:
+            text = m.group(1).strip().strip("'\"")
+        elif record.levelno >= logging.ERROR:
+            text = msg
+        else:
+            return
+        with _CAPTURE_LOCK:
+            for said in _CAPTURES:
+                said.append(text)
+
+
+_HANDLER = _GdalLog(logging.INFO)
+
+
+@contextlib.contextmanager
+def gdal_errors():
+    """Collect the errors (not warnings) GDAL reports through rasterio while the block runs,
+    in any thread: a list of messages. rasterio logs a GDAL failure it does not raise
+    (at close, in a flush) at INFO level, so the ``rasterio`` logger is set to INFO
+    (when it is quieter) while any capture is open."""
+    said: list = []
+    log = logging.getLogger("rasterio")
+    with _CAPTURE_LOCK:
+        if not _CAPTURES:
+            _SAVED_LEVEL[:] = [log.level]
+            if log.getEffectiveLevel() > logging.INFO:
+                log.setLevel(logging.INFO)
+            log.addHandler(_HANDLER)
+        _CAPTURES.append(said)
+    try:
+        yield said
+    finally:
+        with _CAPTURE_LOCK:
+            for k, c in enumerate(_CAPTURES):
+                if c is said:
+                    del _CAPTURES[k]
+                    break
+            if not _CAPTURES:
+                log.removeHandler(_HANDLER)
+                log.setLevel(_SAVED_LEVEL[0] if _SAVED_LEVEL else logging.NOTSET)
+
+
+@contextlib.contextmanager
+def gdal_complaints():
+    """Collect GDAL's warnings about creation options (a bad ``--co`` is only a warning to
+    GDAL, which then silently writes something else)."""
+    said = []
+
+    class Catch(logging.Handler):
+        def emit(self, record):
+            msg = record.getMessage()
+            if "creation option" in msg or "value not recognised" in msg:
+                said.append(msg.split(" in ", 1)[-1].strip())
+
+    log = logging.getLogger("rasterio._env")
+    handler = Catch(logging.WARNING)
+    log.addHandler(handler)
+    try:
+        yield said
+    finally:
+        log.removeHandler(handler)
+
+
+def missing_blocks(path: str, sparse_ok: bool = False) -> int:
+    """How many blocks of the GeoTIFF ``path`` (all overview levels) GDAL did not write.
+
+    GDAL's compression threads (``GDAL_NUM_THREADS``) report a failure only on stderr
+    and leave the block out; a written block has an offset in the TIFF directory.
+    0 for other formats and with ``SPARSE_OK`` (empty blocks are then left out on
+    purpose).
+    """
+    if sparse_ok:
+        return 0
+    with rasterio.open(path) as ds:
+        if ds.driver != "GTiff":
+            return 0
+        levels = len(ds.overviews(1)) if ds.count else 0
+    missing = 0
+    for level in range(levels + 1):
+        kw = {} if level == 0 else {"overview_level": level - 1}
+        with rasterio.open(path, **kw) as ds:
+            bands = range(1, ds.count + 1) if ds.interleaving is not None and \
+                ds.interleaving.name == "band" else [1]
+            for b in bands:
+                bh, bw = ds.block_shapes[b - 1]
+                for y in range(-(-ds.height // bh)):
+                    for x in range(-(-ds.width // bw)):
+                        if not ds.get_tag_item(f"BLOCK_OFFSET_{x}_{y}", "TIFF", bidx=b):
+                            missing += 1
+    return missing
+
+
+def _sparse(options) -> bool:
+    v = {str(k).lower(): str(v) for k, v in (options or {}).items()}.get("sparse_ok", "")
+    return v.upper() in ("YES", "TRUE", "ON", "1")
+
+
+def _gdal_said(errors, e=None) -> str:
+    return errors[0] if errors else (_first_line(e) if e is not None else "no reason given")
+
+
+def check_creation(profile: dict, cog: dict | None = None, dst: str = "output"):
+    """Refuse, before any work, creation options GDAL cannot write with this dtype and
+    band count: a small dry run in GDAL's memory file system, written, closed and
+    (``cog``: COG options) copied to a COG, with GDAL errors captured. ``--co
+    COMPRESS=JPEG`` on float32, ``--cog --co BLOCKSIZE=7`` and the like fail here."""
+    from rasterio.io import MemoryFile
+    from rasterio.shutil import copy as rio_copy
+    from rasterio.shutil import delete as rio_delete
+
+    prof = dict(profile)
+    prof["width"] = max(1, min(int(prof.get("width", 64)), 64))
+    prof["height"] = max(1, min(int(prof.get("height", 64)), 64))
+    data = np.zeros((prof.get("count", 1), prof["height"], prof["width"]), dtype=prof["dtype"])
+    where = "the COG driver" if cog is not None else "GDAL"
+    try:
+        with gdal_errors() as errors, gdal_complaints() as said, \
+                rasterio.Env(GDAL_NUM_THREADS="1"), MemoryFile(ext=".tif") as mem:
+            try:
+                with mem.open(**prof) as ds:
+                    ds.write(data)
+                if not said and not errors and missing_blocks(mem.name, _sparse(prof)):
+                    errors.append("the blocks could not be written")
+                if cog is not None and not said and not errors:
+                    name = f"/vsimem/demshade-check-{uuid.uuid4().hex}.tif"
+                    try:
+                        rio_copy(mem.name, name, driver="COG", **_cog_options(cog, prof["dtype"]))
+                        if not said and not errors and missing_blocks(name, _sparse(cog)):
+                            errors.append("the blocks could not be written")
+                    finally:
+                        with contextlib.suppress(Exception):
+                            rio_delete(name)
+            except (*GDAL_FAILURES, ValueError, TypeError) as e:
+                errors.append(_gdal_said(errors, e))
+    except (*GDAL_FAILURES, OSError) as e:  # the memory file itself
+        raise OutputError(f"{dst}: cannot prepare the output ({_first_line(e)})") from None
+    if said:
+        raise OutputError(f"{dst}: {where} refused a creation option ({said[0]}); fix or drop "
+                          "that --co")
+    if errors:
+        raise OutputError(f"{dst}: {where} cannot write this output with these creation "
+                          f"options ({errors[0]}); fix or drop the --co")
+
+
+def _cog_options(options: dict, dtype: str) -> dict:
+    opts = dict(COG_DEFAULTS)
+    opts["predictor"] = "FLOATING_POINT" if str(dtype).startswith("float") else "YES"
+    opts.update({k.lower(): v for k, v in (options or {}).items()})
+    return opts
+
+
+def to_cog(tmp: str, options: dict, dtype: str, dst: str = "output") -> str:
+    """Copy the finished GeoTIFF ``tmp`` to a Cloud Optimized GeoTIFF (GDAL's COG driver,
+    with overviews); remove ``tmp`` and return the new temporary path."""
+    from rasterio.shutil import copy as rio_copy
+
+    out = tmp[:-5] + ".cog.part" if tmp.endswith(".part") else tmp + ".cog"
+    _LIVE.add(out)
+    try:
+        with gdal_errors() as errors, gdal_complaints() as said:
+            rio_copy(tmp, out, driver="COG", **_cog_options(options, dtype))
+        if said:
+            raise OutputError(f"{dst}: GDAL's COG driver refused a creation option ({said[0]}); "
+                              "fix or drop that --co")
+        if errors:
+            raise OutputError(f"{dst}: GDAL failed writing the COG ({errors[0]}); check --co "
+                              "options and free space")
+        if missing_blocks(out, _sparse(options)):
+            raise OutputError(f"{dst}: GDAL left blocks of the COG unwritten (see its messages "
+                              "above); check --co options")
+    except (*GDAL_FAILURES, ValueError) as e:
+        discard(out)
+        raise OutputError(f"{dst}: cannot write the COG ({_first_line(e)}); check --co "
+                          "options") from None
+    except BaseException:
+        discard(out)
+        raise
+    finally:
+        discard(tmp)
+    return out
+
+
+def stdout_problem() -> str | None:
+    """Why stdout cannot take output (closed: ``>&-``), or None."""
+    out = sys.stdout
+    if out is None:  # Python found file descriptor 1 closed at start
+        return "stdout is closed"
+    try:
+        fd = out.fileno()
+    except (OSError, ValueError, AttributeError):
+        return None  # not a file descriptor (a test runner's capture)
+    try:
+        os.fstat(fd)
+    except OSError:
+        return "stdout is closed"
+    return None
+
+
+def mute_stdout():
+    """Point file descriptor 1 at /dev/null after stdout failed (a closed pipe), so that
+    Python's flush at exit does not print a second error."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+
+
+def to_stdout(tmp: str):
+    """Copy a finished file to stdout (the whole file or nothing reaches the pipe) and remove it."""
+    try:
+        problem = stdout_problem()
+        if problem:
+            raise OutputError(f"-: cannot write the output: {problem}; redirect stdout to a "
+                              "file or give -o PATH")
+        try:
+            with open(tmp, "rb") as fh:
+                shutil.copyfileobj(fh, sys.stdout.buffer, 1 << 20)
+            sys.stdout.buffer.flush()
+        except OSError as e:
+            mute_stdout()
+            raise OutputError(f"-: cannot write the output to stdout ({e.strerror or e}); "
+                              "the reader closed it or stdout is closed") from None
+    finally:
+        discard(tmp)
+
+
+@contextlib.contextmanager
+def atomic_file(dst: str, what: str, suffix: str = ".part", overwrite: bool = True):
+    """Yield a hidden temporary path beside ``dst``; publish it as ``dst`` on success
+    (:func:`publish`; without ``overwrite`` a file that appeared meanwhile is kept).
+
+    On any error (and on KeyboardInterrupt) the temporary file is removed and ``dst``
+    is left as it was; ``OSError`` and ``ValueError`` (what pillow and imageio raise)
+    become one :class:`OutputError` naming ``what`` was being written.
+    """
+    tmp = new_temp(dst, suffix)
+    try:
+        yield tmp
+        publish(tmp, dst, overwrite)
+    except OutputError:
+        raise
+    except (OSError, ValueError) as e:
+        raise OutputError(f"{dst}: cannot write the {what} ({e})") from None
+    finally:
+        discard(tmp)
 
 
 class AtomicRaster:
-    """A raster written to a hidden temporary file and renamed on success.
+    """A raster written to a hidden temporary file and published on success.
 
     Use as a context manager; :meth:`write` writes one window ``(r0, r1, c0,
-    c1)``. On any exception the temporary file is removed and the target is
-    left as it was.
+    c1)``. GDAL errors from creation to the last close (and the COG copy) fail it,
+    as do blocks GDAL did not write. On any exception the temporary file is
+    removed and the target is left as it was. ``overwrite=False`` never replaces a
+    file that appeared at ``dst`` meanwhile.
     """
 
     def __init__(self, dst: str, profile: dict, count: int = 1, colorinterp=None, tags=None,
-                 cog: dict | None = None):
+                 cog: dict | None = None, overwrite: bool = True):
         self.dst = dst
         self.cog = cog  # None, or COG creation options: copied to a COG when complete
         self.profile = dict(profile, count=count)
         self.colorinterp = colorinterp
         self.tags = tags
+        self.overwrite = overwrite
         self.tmp = None
         self.ds = None
+        self._stack = None
+        self.errors: list = []
 
     def __enter__(self):
-        parent = (tempfile.gettempdir() if self.dst == "-"
-                  else os.path.dirname(os.path.abspath(self.dst)))
+        self._stack = contextlib.ExitStack()
+        self.errors = self._stack.enter_context(gdal_errors())
         try:
-            fd, self.tmp = tempfile.mkstemp(prefix="." + (os.path.basename(self.dst)
-                                                          if self.dst != "-" else "stdout") + ".",
-                                            suffix=".part", dir=parent)
-        except OSError as e:
-            raise OutputError(f"{self.dst}: cannot write in {parent} ({e.strerror}); choose a "
-                              "writable location") from None
-        os.close(fd)
-        try:
-            with gdal_complaints() as said:
-                self.ds = rasterio.open(self.tmp, "w", **self.profile)
-        except (RasterioError, ValueError, TypeError) as e:
+            self.tmp = new_temp(self.dst)
+            try:
+                with gdal_complaints() as said:
+                    self.ds = rasterio.open(self.tmp, "w", **self.profile)
+            except (*GDAL_FAILURES, ValueError, TypeError) as e:
+                raise OutputError(f"{self.dst}: cannot create the output "
+                                  f"({_gdal_said(self.errors, e)}); check --co options and free "
+                                  "space") from None
+            if said:
+                raise OutputError(f"{self.dst}: GDAL refused a creation option ({said[0]}); fix "
+                                  "or drop that --co")
+            if self.errors:
+                raise OutputError(f"{self.dst}: GDAL cannot create the output "
+                                  f"({self.errors[0]}); check --co options")
+            if self.colorinterp is not None:
+                self.ds.colorinterp = self.colorinterp
+            if self.tags:
+                self.ds.update_tags(**self.tags)
+        except BaseException:
             self._discard()
-            raise OutputError(f"{self.dst}: cannot create the output ({_first_line(e)}); "
-                              "check --co options and free space") from None
-        if said:
-            self._discard()
-            raise OutputError(f"{self.dst}: GDAL refused a creation option ({said[0]}); fix "
-                              "or drop that --co")
-        if self.colorinterp is not None:
-            self.ds.colorinterp = self.colorinterp
-        if self.tags:
-            self.ds.update_tags(**self.tags)
+            raise
         return self
+
+    def _failed(self, e) -> OutputError:
+        return OutputError(f"{self.dst}: writing failed ({_gdal_said(self.errors, e)}); check "
+                           "free space, permissions and --co options")
 
     def write_bands(self, window, data: np.ndarray, mask: np.ndarray | None = None):
         """Write all bands ``data[band, rows, cols]`` of one window, and a dataset mask
@@ -272,45 +809,56 @@ class AtomicRaster:
             self.ds.write(data, window=w)
             if mask is not None:
                 self.ds.write_mask(mask, window=w)
-        except (OSError, RasterioError) as e:
-            raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); check free space "
-                              "and permissions") from None
+        except (OSError, *GDAL_FAILURES) as e:
+            raise self._failed(e) from None
 
     def write(self, window, data: np.ndarray):
         r0, r1, c0, c1 = window
         try:
             self.ds.write(data, 1, window=Window(c0, r0, c1 - c0, r1 - r0))
-        except (OSError, RasterioError) as e:
-            raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); check free space "
-                              "and permissions") from None
+        except (OSError, *GDAL_FAILURES) as e:
+            raise self._failed(e) from None
 
     def _discard(self):
         if self.ds is not None:
             with contextlib.suppress(Exception):
                 self.ds.close()
             self.ds = None
-        if self.tmp and os.path.exists(self.tmp):
-            os.unlink(self.tmp)
-        if self.tmp and os.path.exists(self.tmp[:-5] + ".cog.part"):
-            os.unlink(self.tmp[:-5] + ".cog.part")
+        if self.tmp:
+            discard(self.tmp)
+            discard(self.tmp[:-5] + ".cog.part")
+        if self._stack is not None:
+            self._stack.close()
+            self._stack = None
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
             self._discard()
             return False
         try:
-            self.ds.close()
-            self.ds = None
-            if self.cog is not None:
-                self.tmp = to_cog(self.tmp, self.cog, self.profile["dtype"])
-            if self.dst == "-":
-                to_stdout(self.tmp)
-            else:
-                _publish(self.tmp, self.dst)
-        except (OSError, RasterioError) as e:
+            try:
+                self.ds.close()
+                self.ds = None
+                if self.errors:
+                    raise OutputError(f"{self.dst}: GDAL failed while writing "
+                                      f"({self.errors[0]}); check --co options and free space")
+                if missing_blocks(self.tmp, _sparse(self.profile)):
+                    raise OutputError(f"{self.dst}: GDAL left blocks of the output unwritten "
+                                      "(see its messages above); check --co options")
+                if self.cog is not None:
+                    self.tmp = to_cog(self.tmp, self.cog, self.profile["dtype"], self.dst)
+                if self.dst == "-":
+                    to_stdout(self.tmp)
+                else:
+                    publish(self.tmp, self.dst, self.overwrite)
+            except OutputError:
+                raise
+            except (OSError, *GDAL_FAILURES) as e:
+                raise self._failed(e) from None
+        except BaseException:
             self._discard()
-            raise OutputError(f"{self.dst}: writing failed ({_first_line(e)}); "
-                              "check free space and permissions") from None
+            raise
+        self._discard()
         return False
 
 
@@ -328,24 +876,26 @@ def grey(intensity: np.ndarray) -> np.ndarray:
         np.uint8)
 
 
-def write_quicklook(path: str, intensity: np.ndarray, max_size: int = 2048):
+def write_quicklook(path: str, intensity: np.ndarray, max_size: int = 2048,
+                    overwrite: bool = True):
     """Write intensity 0..1 as a grey PNG/JPEG/WebP (by extension), nodata transparent.
 
     Images larger than ``max_size`` on a side are downsampled (pillow's
-    LANCZOS); formats without alpha get nodata as black.
+    LANCZOS); formats without alpha get nodata as black. The extension is checked
+    (:data:`KINDS` ``quicklook``) before anything is made.
     """
     from PIL import Image
 
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in KINDS["quicklook"][0]:
+        raise OutputError(f"{path}: {KINDS['quicklook'][2]}")
     alpha = np.where(np.isnan(intensity), 0, 255).astype(np.uint8)
     img = Image.fromarray(np.dstack([grey(intensity), alpha]), mode="LA")
-    ext = os.path.splitext(path)[1].lower()
     if ext in (".jpg", ".jpeg"):
         img = img.convert("L")
     scale = max(img.size) / max_size
     if scale > 1:
         img = img.resize((round(img.size[0] / scale), round(img.size[1] / scale)),
                          Image.Resampling.LANCZOS)
-    with atomic_file(path, "quicklook (use .png, .jpg or .webp)", suffix=ext or ".png") as tmp:
+    with atomic_file(path, "quicklook", suffix=ext, overwrite=overwrite) as tmp:
         img.save(tmp)
-
-

@@ -121,7 +121,6 @@ def test_over_imagery_frames_are_composites(tmp_path, runner):
     (["--altitudes", "5:10:1"], "goes with --azimuths"),
     (["--every", "5min"], "goes with --date"),
     (["--azimuths", "0:90:45", "--altitudes", "5:60:5"], "same number"),
-    (["--frames", "2", "--mp4", "/nonexistent/a.mp4"], "does not exist"),
     (["--frames", "2", "--over", "/nonexistent/img.tif"], "no such file"),
 ])
 def test_animate_usage_errors(tmp_path, runner, args, msg):
@@ -130,12 +129,20 @@ def test_animate_usage_errors(tmp_path, runner, args, msg):
     assert not (tmp_path / "f").exists()
 
 
+def test_animation_in_a_missing_folder_is_an_output_error(tmp_path, runner):
+    res = runner.invoke(cli, ["animate", shared(DEM), "-o", str(tmp_path / "f"), "--frames", "2",
+                              "--gif", "/nonexistent/a.gif"])
+    assert res.exit_code == 1 and "does not exist" in res.output, res.output
+    assert not (tmp_path / "f").exists()
+
+
 def test_existing_animation_is_refused_before_any_work(tmp_path, runner):
     gif = tmp_path / "a.gif"
     gif.write_bytes(b"old")
     res = runner.invoke(cli, ["animate", shared(DEM), "-o", str(tmp_path / "f"), "--frames", "2",
                               "--gif", str(gif)])
-    assert res.exit_code == 2 and "--resume or --overwrite" in res.output
+    # an output problem found before work: exit 1, as for every command's existing output
+    assert res.exit_code == 1 and "--overwrite" in res.output
     assert not (tmp_path / "f").exists() and gif.read_bytes() == b"old"
     res = runner.invoke(cli, ["animate", shared(DEM), "-o", str(tmp_path / "f"), "--frames", "2",
                               "--gif", str(gif), "--overwrite"])

@@ -90,7 +90,7 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
     """
     from .. import animate as anim
     from ..errors import InputError
-    from ..writing import parse_creation_options
+    from ..writing import guard_outputs, parse_creation_options
     from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
@@ -113,9 +113,10 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
         if analytic and method == "reference":
             raise InputError("--analytic needs --method march, exact or sweep")
         creation = parse_creation_options(creation_options)
-        for path in (gif, webp, apng, mp4):
-            if path:
-                check_animation_path(path, replace=resume or overwrite)
+        movies = [(p, kind) for p, kind in ((gif, "gif"), (webp, "webp"), (apng, "apng"),
+                                            (mp4, "mp4")) if p]
+        for path, kind in movies:
+            anim.animation_kind(path, kind)  # the extension and MP4's extra, before any frame
         if over:
             from ..io import open_raster
             with open_raster(over, "imagery"):
@@ -129,6 +130,10 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
             spec = anim.rotation(frames or 144, altitude)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
+    # the one write guard over every file this run writes, before any work (exit 1):
+    # the animations, the frames (existing ones are --resume's), never an input
+    guard_outputs(movies + [(p, "frame") for p in anim.frame_paths(frames_dir, len(spec))],
+                  [dem, over], overwrite=resume or overwrite)
 
     bar = None
     if not quiet and sys.stderr.isatty():
@@ -157,22 +162,7 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
     for path, kind in ((gif, "gif"), (webp, "webp"), (apng, "apng"), (mp4, "mp4")):
         if path:
             anim.write_animation(path, result["frames"], spec, fps=fps, size=size, label=label,
-                                 kind=kind)
+                                 kind=kind, overwrite=resume or overwrite)
             if verbose:
                 click.echo(f"demshade: wrote {path}", err=True)
 
-
-def check_animation_path(path, replace):
-    """An animation output: its folder must exist; an existing file needs --resume/--overwrite."""
-    import os
-
-    from ..errors import InputError
-    from ..writing import check_output_path
-
-    try:
-        check_output_path(path, None, replace)
-    except Exception as e:  # OutputError: a usage problem here, found before any work
-        raise InputError(str(e).replace("use --overwrite", "use --resume or --overwrite")) \
-            from None
-    if os.path.isdir(path):
-        raise InputError(f"{path}: is a directory; give an animation file name")

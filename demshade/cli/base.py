@@ -1,40 +1,138 @@
-"""Error translation, logging to stderr, and the command class every subcommand uses."""
+"""Error translation, signals, logging to stderr, and the command class every subcommand uses.
 
+Exit codes: 0 success; 1 a runtime error (a bad input file, an output that cannot or
+must not be written: it exists, it is an input, a device, a wrong extension, a closed
+stdout); 2 a usage error (a bad option); 130 Ctrl-C; 143 SIGTERM; 129 SIGHUP. A signal
+ends the run like Ctrl-C: temporary files are removed and nothing is published.
+"""
+
+import signal
 import sys
+import threading
 import traceback
 import warnings
 
 import click
 
-from ..errors import DemshadeError, DemshadeWarning, InputError
+from ..errors import DemshadeError, DemshadeWarning, InputError, OutputError
+
+#: the signals that end a run cleanly, and what the one line says
+SIGNALS = {"SIGTERM": "terminated", "SIGHUP": "hung up"}
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread so that every writer cleans up as on
+    Ctrl-C (the tile pool stops on it too: it is a KeyboardInterrupt)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum, frame):
+    # later signals while we clean up are ignored: one line, one exit
+    for name in SIGNALS:
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    raise Terminated(signum)
+
+
+def _install_signals():
+    """Turn SIGTERM and SIGHUP into :class:`Terminated` (CLI only, main thread only);
+    returns the previous handlers."""
+    old = {}
+    if threading.current_thread() is not threading.main_thread():
+        return old
+    for name in SIGNALS:
+        sig = getattr(signal, name, None)
+        if sig is None:
+            continue
+        try:
+            prev = signal.getsignal(sig)
+            if prev is signal.SIG_IGN:  # nohup: the user asked to ignore it
+                continue
+            signal.signal(sig, _on_signal)
+            old[sig] = prev
+        except (ValueError, OSError):
+            pass
+    return old
+
+
+def _restore_signals(old):
+    for sig, prev in old.items():
+        try:
+            signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
+        except (ValueError, OSError):
+            pass
+
+
+def _ended(what: str, code: int):
+    from ..writing import remove_live_temps
+
+    remove_live_temps()
+    click.echo(f"demshade: {what}; no output was written", err=True)
+    sys.exit(code)
 
 
 def translate_errors(invoke, ctx):
     """Run ``invoke(ctx)`` and turn errors into one line on stderr and an exit code.
 
-    Usage errors (bad options) exit 2, runtime errors 1, Ctrl-C 130. An
-    unexpected exception is reported in one line too; ``-vv`` shows its
-    traceback.
+    Usage errors (bad options) exit 2, runtime errors 1, Ctrl-C 130, SIGTERM 143,
+    SIGHUP 129. An unexpected exception is reported in one line too; ``-vv`` shows
+    its traceback.
     """
+    old = _install_signals()
     try:
         return invoke(ctx)
     except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
         raise
     except InputError as e:
         raise click.ClickException(str(e)) from None
+    except OutputError as e:
+        raise click.ClickException(str(e)) from None
     except DemshadeError as e:
         raise click.ClickException(str(e)) from None
+    except Terminated as e:
+        name = signal.Signals(e.signum).name
+        _ended(SIGNALS.get(name, name), 128 + e.signum)
     except KeyboardInterrupt:
-        click.echo("demshade: interrupted; no output was written", err=True)
-        sys.exit(130)
+        _ended("interrupted", 130)
     except MemoryError:
         raise click.ClickException("out of memory; use a smaller --tile-size, fewer "
                                    "--workers or a lower --memory-limit") from None
-    except Exception as e:  # last resort at the CLI edge only
+    except Exception as e:  # noqa: BLE001 - last resort at the CLI edge only
         if (ctx.obj or {}).get("verbose", 0) >= 2:
             traceback.print_exc()
         raise click.ClickException(f"unexpected error: {type(e).__name__}: {e} "
                                    "(rerun with -vv for a traceback)") from None
+    finally:
+        _restore_signals(old)
+
+
+def require_stdout(what: str = "the output"):
+    """:class:`OutputError` (exit 1) before any work when stdout is closed (``>&-``) and
+    ``what`` must go there."""
+    from ..writing import stdout_problem
+
+    problem = stdout_problem()
+    if problem:
+        raise OutputError(f"-: cannot write {what}: {problem}; redirect stdout to a file "
+                          "or a pipe")
+
+
+def echo_out(text: str, what: str = "the result"):
+    """``text`` on stdout, flushed; a closed stdout or pipe is an :class:`OutputError`
+    (one line, exit 1), never a lost result with exit 0."""
+    from ..writing import mute_stdout
+
+    require_stdout(what)
+    try:
+        click.echo(text)
+        sys.stdout.flush()
+    except OSError as e:
+        mute_stdout()
+        raise OutputError(f"-: cannot write {what} to stdout ({e.strerror or e}); the reader "
+                          "closed it or stdout is closed") from None
 
 
 class Command(click.Command):
