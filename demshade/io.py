@@ -1,7 +1,11 @@
 """Raster input: the only module that opens rasters for reading.
 
-Reading gives float64 elevations in metres with NaN for nodata (declared
-nodata, NaN and +-inf alike). Writing lives in :mod:`demshade.writing`.
+Reading gives float64 elevations in metres (band scale and offset applied, then
+the vertical unit) with NaN for nodata: wherever GDAL's validity mask says so
+(declared nodata, mask bands, alpha) and for NaN and +-inf. Windows and arrays are
+on the canonical north-up grid, whatever order the file stores its rows and
+columns in (:class:`demshade.grid.Orientation`). Writing lives in
+:mod:`demshade.writing`.
 """
 
 from __future__ import annotations
@@ -25,8 +29,10 @@ from .grid import Grid, Orientation
 #: ``float32`` largest finite value: ESRI software stores ``-FLT_MAX`` in nodata cells but
 #: often declares the nodata rounded to text (``-3.40282e+38``), which is no longer equal.
 FLT_MAX = float(np.finfo(np.float32).max)
-#: A declared float nodata this close to +-FLT_MAX (relative) stands for +-FLT_MAX itself.
-FLT_MAX_RTOL = 1e-4
+#: A declared float nodata this close to +-FLT_MAX (relative) stands for +-FLT_MAX itself,
+#: and so does every cell that close to it (no elevation is near 3.4e38). GDAL 3.10 masks
+#: -FLT_MAX under a float32 nodata declared as -3.4e38 (0.08 % off) too.
+FLT_MAX_RTOL = 1e-2
 
 
 @dataclass
@@ -122,8 +128,10 @@ def _validity_plan(ds, band: int):
     from rasterio.enums import ColorInterp, MaskFlags
 
     flags = ds.mask_flag_enums[band - 1]
-    use_mask = MaskFlags.all_valid not in flags
     nd = ds.nodatavals[band - 1]
+    # GDAL's mask of a NaN nodata is the NaN cells, which every read drops anyway
+    use_mask = MaskFlags.all_valid not in flags and not (
+        flags == [MaskFlags.nodata] and nd is not None and math.isnan(nd))
     dtype = np.dtype(ds.dtypes[band - 1])
     nodata = None
     if nd is not None and not math.isnan(nd) and MaskFlags.nodata not in flags:

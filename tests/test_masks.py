@@ -72,6 +72,8 @@ def mask_kinds(tmp_path):
         "ESRI rounded nodata float64": (write(tmp_path / "esri64.tif",
                                               np.where(m > 0, z, -FLT_MAX), dtype="float64",
                                               nodata=-3.40282e38), []),
+        "nodata -3.4e38 float64": (write(tmp_path / "e2.tif", np.where(m > 0, z, -FLT_MAX),
+                                         dtype="float64", nodata=-3.4e38), []),
         "declared nodata": (write(tmp_path / "nd.tif", np.where(m > 0, z, -32768),
                                   dtype="int16", nodata=-32768), []),
         "NaN, no nodata declared": (write(tmp_path / "nan.tif", np.where(m > 0, z, np.nan)),
