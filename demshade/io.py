@@ -271,8 +271,10 @@ def check_georeferencing(ds, path: str):
         with contextlib.suppress(Exception):
             epsg = gcp_crs.to_epsg() if gcp_crs else None
         srs = f"EPSG:{epsg}" if epsg else "<CRS>"
-        raise InputError(f"{path}: georeferenced only by {len(points)} ground control points "
-                         f"(GCPs), not a grid; warp it first: gdalwarp -t_srs {srs} "
+        n = len(points)
+        raise InputError(f"{path}: georeferenced only by {n} ground control point"
+                         f"{'s' if n != 1 else ''} (GCPs), not a grid; warp it first: "
+                         f"gdalwarp -t_srs {srs} "
                          f"{path} warped.tif")
     if getattr(ds, "rpcs", None) is not None:
         raise InputError(f"{path}: georeferenced only by rational polynomial coefficients "

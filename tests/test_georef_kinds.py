@@ -1,0 +1,111 @@
+"""GCP-only and RPC-only rasters (#12 class 5): no geotransform, so GDAL reports 1-unit
+cells at the origin; every command refuses them in one line, naming the gdalwarp that grids
+them, instead of shading (or compositing onto) the wrong ground."""
+
+import numpy as np
+import pytest
+import rasterio
+from rasterio.control import GroundControlPoint
+from rasterio.crs import CRS
+from rasterio.rpc import RPC
+
+from demshade.cli.main import cli
+
+from conftest import rough_terrain, write_tif
+
+
+def gcp_tif(path, z):
+    rows, cols = z.shape[-2:]
+    gcps = [GroundControlPoint(0, 0, 500000.0, 4000000.0),
+            GroundControlPoint(0, cols, 500000.0 + 30 * cols, 4000000.0),
+            GroundControlPoint(rows, 0, 500000.0, 4000000.0 - 30 * rows),
+            GroundControlPoint(rows, cols, 500000.0 + 30 * cols, 4000000.0 - 30 * rows)]
+    with rasterio.open(path, "w", driver="GTiff", width=cols, height=rows, count=z.shape[0]
+                       if z.ndim == 3 else 1, dtype=z.dtype, gcps=gcps,
+                       crs=CRS.from_epsg(32617)) as ds:
+        ds.write(z if z.ndim == 3 else z[None])
+    return str(path)
+
+
+def rpc_tif(path, z):
+    rows, cols = z.shape
+    rpc = RPC(height_off=100.0, height_scale=500.0, lat_off=35.0, lat_scale=0.01,
+              line_den_coeff=[1.0] + [0.0] * 19, line_num_coeff=[0.0, 0.0, -1.0] + [0.0] * 17,
+              line_off=rows / 2, line_scale=rows / 2, long_off=-80.0, long_scale=0.01,
+              samp_den_coeff=[1.0] + [0.0] * 19, samp_num_coeff=[0.0, 1.0] + [0.0] * 18,
+              samp_off=cols / 2, samp_scale=cols / 2)
+    with rasterio.open(path, "w", driver="GTiff", width=cols, height=rows, count=1,
+                       dtype=z.dtype, rpcs=rpc) as ds:
+        ds.write(z, 1)
+    return str(path)
+
+
+@pytest.fixture
+def dems(tmp_path):
+    z = rough_terrain(32, 32, seed=8, relief=200.0).astype("float32")
+    return {"gcp": gcp_tif(tmp_path / "gcp.tif", z), "rpc": rpc_tif(tmp_path / "rpc.tif", z)}
+
+
+def check_refused(r, path, kind):
+    assert r.exit_code == 1, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert path in lines[0] and "not a grid" in lines[0] and "gdalwarp" in lines[0]
+    if kind == "gcp":
+        assert "ground control points" in lines[0] and "-t_srs EPSG:32617" in lines[0]
+    else:
+        assert "RPCs" in lines[0] and "gdalwarp -rpc" in lines[0]
+
+
+@pytest.mark.parametrize("kind", ["gcp", "rpc"])
+def test_every_dem_command_refuses(runner, tmp_path, dems, kind):
+    src = dems[kind]
+    with rasterio.open(src) as ds:  # what the files are: no geotransform, GCPs or RPCs
+        assert ds.transform.is_identity
+        assert (len(ds.gcps[0]) == 4) if kind == "gcp" else (ds.rpcs is not None)
+    out = tmp_path / "out.tif"
+    for cmd in (["shade", src, "-o", str(out)], ["plan", src], ["shade", src, "--dry-run"],
+                ["hillshade", src, "-o", str(out)], ["sky", src, "-o", str(out)],
+                ["animate", src, "-o", str(tmp_path / "frames"), "--frames", "2"]):
+        check_refused(runner.invoke(cli, cmd), src, kind)
+    assert not out.exists() and not (tmp_path / "frames").exists()
+
+
+def test_composite_refuses_a_gcp_only_shadow_or_imagery(runner, tmp_path, dems):
+    z = rough_terrain(32, 32, seed=8, relief=200.0).astype("float32")
+    dem = write_tif(tmp_path / "dem.tif", z, crs="EPSG:32617")
+    shadow = tmp_path / "shadow.tif"
+    assert runner.invoke(cli, ["shade", dem, "-o", str(shadow), "-q"]).exit_code == 0
+    img = (np.arange(3 * 32 * 32) % 251).astype("uint8").reshape(3, 32, 32)
+    gcp_img = gcp_tif(tmp_path / "img_gcp.tif", img)
+    good_img = write_tif(tmp_path / "img.tif", img, crs="EPSG:32617")
+    out = tmp_path / "c.tif"
+    check_refused(runner.invoke(cli, ["composite", str(shadow), gcp_img, "-o", str(out)]),
+                  gcp_img, "gcp")
+    check_refused(runner.invoke(cli, ["composite", dems["gcp"], good_img, "-o", str(out)]),
+                  dems["gcp"], "gcp")
+    check_refused(runner.invoke(cli, ["shade", dem, "--over", gcp_img, "-o", str(out)]),
+                  gcp_img, "gcp")
+    assert not out.exists()
+
+
+def test_a_grid_with_gcps_too_is_shaded_on_its_grid(runner, tmp_path):
+    # GDAL prefers the geotransform when a file has both (a VRT can): a grid, not refused
+    z = rough_terrain(32, 32, seed=8, relief=200.0).astype("float32")
+    src = write_tif(tmp_path / "grid.tif", z, crs="EPSG:32617")
+    vrt = tmp_path / "both.vrt"
+    vrt.write_text(
+        '<VRTDataset rasterXSize="32" rasterYSize="32"><SRS>EPSG:32617</SRS>'
+        '<GeoTransform>500000, 30, 0, 5000000, 0, -30</GeoTransform>'
+        '<GCPList Projection="EPSG:32617"><GCP Id="1" Pixel="0" Line="0" X="500000" '
+        'Y="5000000"/></GCPList><VRTRasterBand dataType="Float32" band="1"><SimpleSource>'
+        '<SourceFilename relativeToVRT="1">grid.tif</SourceFilename><SourceBand>1</SourceBand>'
+        '</SimpleSource></VRTRasterBand></VRTDataset>')
+    with rasterio.open(vrt) as ds:
+        assert len(ds.gcps[0]) == 1 and not ds.transform.is_identity
+    for path, out in ((src, "a.tif"), (str(vrt), "b.tif")):
+        r = runner.invoke(cli, ["shade", path, "-o", str(tmp_path / out), "-q"])
+        assert r.exit_code == 0, r.output
+    with rasterio.open(tmp_path / "a.tif") as a, rasterio.open(tmp_path / "b.tif") as b:
+        np.testing.assert_array_equal(a.read(), b.read())
+        assert a.transform == b.transform
