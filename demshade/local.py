@@ -125,10 +125,14 @@ def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="s
     _positive("scale", scale)
     _positive("zfactor", zfactor)
     _check(azimuth, altitude, mode, gradient)
-    writing.check_output_path(dst, src, overwrite)
+    writing.guard_outputs([(dst, "geotiff")], [src], overwrite)  # the one write guard
     t0 = time.perf_counter()
     with rio_io.bounded_cache(), rio_io.open_dem(src, band) as dem:
         grid = dem.grid
+        nodata0 = BYTE_NODATA if dtype == "uint8" else float("nan")
+        writing.check_creation(writing.output_profile(grid, dtype, nodata0,
+                                                      None if cog else creation_options),
+                               dict(creation_options or {}) if cog else None, dst)
         if scale is None:
             cells = cell_sizes(grid)
         else:
@@ -156,6 +160,6 @@ def hillshade_file(src, dst, *, band=None, azimuth=315.0, altitude=45.0, mode="s
         tiles_to_file(dem, dst, tiles, model.shade_tile, dtype=dtype, nodata=nodata,
                       creation_options=creation_options, zscale=zfactor,
                       workers=workers or default_workers(), progress=progress, encode=encode,
-                      cog=cog)
+                      cog=cog, overwrite=overwrite)
     report.seconds = time.perf_counter() - t0
     return report

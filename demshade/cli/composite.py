@@ -32,14 +32,17 @@ def composite(ctx, shadow, imagery, output, resampling, stretch, min_light, gamm
       demshade composite shadow.tif imagery.tif -o shaded.tif --gamma 2.2 --resampling cubic
     """
     from ..composite import composite_file
-    from ..writing import parse_creation_options
+    from ..errors import InputError
+    from ..writing import guard_outputs, parse_creation_options
     from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
     try:
         creation = parse_creation_options(creation_options)
-    except Exception as e:
+    except InputError as e:
         raise click.UsageError(str(e), ctx) from None
+    # the one write guard (exit 1): not the shadow, not the imagery, not a device
+    guard_outputs([(output, "composite")], [shadow, imagery], overwrite)
     info = composite_file(shadow, imagery, output, resampling=resampling, stretch=stretch,
                           min_light=min_light, gamma=gamma, creation_options=creation,
                           overwrite=overwrite)

@@ -83,6 +83,9 @@ def check_stdout(output, as_json, quicklook=None):
         raise InputError("--json and -o - both write to stdout; write the raster to a file")
     if output == "-" and quicklook:
         raise InputError("--quicklook reads the output back; write the raster to a file")
+    if output == "-" or as_json:  # a closed stdout (>&-): exit 1 now, not a lost result
+        from .base import require_stdout
+        require_stdout("the raster" if output == "-" else "the JSON summary")
 
 
 def emit_json(report, inputs: dict):
@@ -108,7 +111,8 @@ def emit_json(report, inputs: dict):
            "halo": dict(zip(("top", "bottom", "left", "right"), report.halo_max, strict=True)),
            "reach_m": report.reach_m, "sun": report.sun, "notes": report.notes,
            "seconds": round(report.seconds, 4), "output": report.output}
-    click.echo(json.dumps(clean(doc), default=str))
+    from .base import echo_out
+    echo_out(json.dumps(clean(doc), default=str), "the JSON summary")
 
 cog_opt = click.option("--cog", is_flag=True,
                        help="Write a Cloud Optimized GeoTIFF with overviews (GDAL's COG driver; "

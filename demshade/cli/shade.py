@@ -127,6 +127,14 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         creation = parse_creation_options(creation_options)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
+    from ..writing import guard_outputs
+    from .base import require_stdout
+
+    # the one write guard over every file this run writes, before any work (exit 1)
+    guard_outputs([(output, "composite" if over else "geotiff"), (quicklook, "quicklook")],
+                  [dem, over], overwrite)
+    if dry_run and not as_json:
+        require_stdout("the plan")
 
     bar = None
 
@@ -186,7 +194,7 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
     if quicklook:
         from ..io import read_intensity
         from ..writing import write_quicklook
-        write_quicklook(quicklook, read_intensity(output))
+        write_quicklook(quicklook, read_intensity(output), overwrite=overwrite)
     if verbose:
         click.echo(f"demshade: wrote {output} in {report.seconds:.2f} s", err=True)
     if as_json:
@@ -234,7 +242,8 @@ def print_plan(report):
         "x0.5..x2)",
     ]
     lines += [f"note        {n}" for n in report.notes]
-    click.echo("\n".join(lines))
+    from .base import echo_out
+    echo_out("\n".join(lines), "the plan")
 
 
 def parse_light(text: str):

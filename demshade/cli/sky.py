@@ -51,7 +51,7 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
     """
     from ..errors import InputError
     from ..io import read_intensity
-    from ..writing import parse_creation_options, write_quicklook
+    from ..writing import guard_outputs, parse_creation_options, write_quicklook
     from ..sky import sky_file
     from .base import setup_logging
 
@@ -61,12 +61,14 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
         creation = parse_creation_options(creation_options)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
+    # the one write guard over every file this run writes, before any work (exit 1)
+    guard_outputs([(output, "geotiff"), (quicklook, "quicklook")], [dem], overwrite)
     report = sky_file(dem, output, directions=directions, weighting=weighting,
                       maxsearch=maxsearch, quality=quality, method=method, zscale=zscale,
                       curvature=curvature, band=band, workers=workers, tile_size=tile_size,
                       dtype=dtype, creation_options=creation, cog=cog, overwrite=overwrite)
     if quicklook:
-        write_quicklook(quicklook, read_intensity(output))
+        write_quicklook(quicklook, read_intensity(output), overwrite=overwrite)
     if verbose:
         for note in report.notes:
             click.echo(f"demshade: {note}", err=True)
