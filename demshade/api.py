@@ -181,14 +181,16 @@ def stored_statistics(dem, zscale: float):
     return ends[0], ends[1]
 
 
-def overview_elevations(dem, zscale: float, max_cells: int = PLAN_OVERVIEW_CELLS):
-    """The finest overview of the DEM's band with at most ``max_cells`` cells, read whole:
+def overview_elevations(dem, zscale: float, max_cells: int | None = None):
+    """The finest overview of the DEM's band with at most ``max_cells`` cells
+    (:data:`PLAN_OVERVIEW_CELLS`), read whole:
     ``(elevations in metres on the canonical grid, NaN = nodata; decimation factor)``, or
     None when the band has no such overview."""
     import rasterio
 
     from .grid import Grid, Orientation
 
+    max_cells = PLAN_OVERVIEW_CELLS if max_cells is None else max_cells
     factors = dem.dataset.overviews(dem.band)
     rows, cols = dem.native.shape
     for level, f in enumerate(factors):
