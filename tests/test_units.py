@@ -247,3 +247,18 @@ def test_unit_keys_ignore_case_separators_and_order():
     assert unit_key("ft_US") == unit_key("US-ft") == unit_key("ft (US)") == unit_key("us ft")
     assert unit_key("Foot_US") == unit_key("US foot")
     assert unit_key("US survey foot") != unit_key("foot")
+
+
+def test_rio_shade_takes_the_unit_and_refuses_unknown_ones(runner, tmp_path, terrain_ft):
+    from rasterio.rio.main import main_group
+
+    feet = write(tmp_path / "ft.tif", terrain_ft, CRS.from_epsg(2264), 10.0)
+    r = runner.invoke(main_group, ["shade", feet, "-o", str(tmp_path / "r.tif"), "-e", "20"])
+    assert r.exit_code == 0, r.output
+    assert "US survey feet" in r.stderr and "--zscale" in r.stderr
+    r2 = runner.invoke(cli, ["shade", feet, "-o", str(tmp_path / "d.tif"), "-e", "20", "-q"])
+    assert r2.exit_code == 0
+    np.testing.assert_array_equal(read(tmp_path / "r.tif"), read(tmp_path / "d.tif"))
+    bad = write(tmp_path / "bad.tif", terrain_ft, CRS.from_epsg(2264), 10.0, unit="furlongs")
+    r = runner.invoke(main_group, ["shade", bad, "-o", str(tmp_path / "b.tif")])
+    assert r.exit_code == 1 and "'furlongs'" in r.stderr
