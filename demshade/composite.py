@@ -218,6 +218,8 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
                 arr = block(Window(0, 0, ids.width, ids.height))
                 _check_landed(landed, shadow, imagery)
                 mask = ids.dataset_mask()
+                # a picture shows the map north-up, whatever order the imagery stores
+                arr, mask = rio_io.as_north_up(ids, arr), rio_io.as_north_up(ids, mask)
                 _write_image(dst, arr, mask, ids.colorinterp, ids.dtypes[0], IMAGE_EXTS[ext],
                              overwrite)
             else:

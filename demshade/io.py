@@ -306,6 +306,12 @@ def gdal_cause(e: BaseException) -> str:
     return _first_line(root if root is not None else e)
 
 
+def as_north_up(ds, a: np.ndarray) -> np.ndarray:
+    """Array ``a`` (``[..., rows, cols]``, read from the open raster ``ds``) with its rows
+    from the north and columns from the west: what a picture of the map shows."""
+    return Orientation.of(ds.transform, (ds.height, ds.width)).flip(a)
+
+
 def read_intensity(path: str, north_up: bool = True) -> np.ndarray:
     """Band 1 of a shadow raster as float32 0..1 with NaN for nodata.
 
@@ -318,6 +324,4 @@ def read_intensity(path: str, north_up: bool = True) -> np.ndarray:
             a = (a.astype("float32") / 254.0).filled(np.nan)
         else:
             a = a.astype("float32").filled(np.nan)
-        if north_up:
-            a = Orientation.of(ds.transform, a.shape).flip(a)
-        return a
+        return as_north_up(ds, a) if north_up else a

@@ -281,3 +281,25 @@ def test_orientation_maps_windows_and_arrays_both_ways():
     canon = g.canonical(Grid(Affine(0.1, 0, 10, 0, 0.1, 40.0), CRS.from_epsg(4326), (20, 5)))
     dx = cell_sizes(canon).dx
     assert np.all(np.diff(dx) > 0)  # row 0 = north (42 N), cells widen southward
+
+
+def test_pictures_of_south_up_imagery_are_north_up(tmp_path, runner):
+    """composite -o .png and animate --over --gif draw the map north-up."""
+    dem, rgb = str(SAMPLE / "rmnp_dem.tif"), str(SAMPLE / "rmnp_rgb.tif")
+    south = flipped_copy(rgb, tmp_path / "rgb_s.tif", True, True)
+    run(runner, "shade", dem, "-o", tmp_path / "shadow.tif", "-e", "15", "-q")
+    pics = {}
+    for name, img in (("n", rgb), ("s", south)):
+        run(runner, "composite", tmp_path / "shadow.tif", img, "-o", tmp_path / f"{name}.png",
+            "--resampling", "nearest")
+        run(runner, "composite", tmp_path / "shadow.tif", img, "-o", tmp_path / f"{name}.tif",
+            "--resampling", "nearest")
+        run(runner, "animate", dem, "-o", tmp_path / f"f{name}", "--frames", "2", "-e", "15",
+            "--over", img, "--resampling", "nearest", "--gif", tmp_path / f"{name}.gif", "-q")
+        pics[name] = np.asarray(Image.open(tmp_path / f"{name}.png"))
+    with rasterio.open(tmp_path / "n.tif") as a, rasterio.open(tmp_path / "s.tif") as b:
+        np.testing.assert_array_equal(flip(b.read(), True, True), a.read())
+    assert not np.array_equal(pics["n"], pics["n"][::-1, ::-1])  # a flip would show
+    np.testing.assert_array_equal(pics["s"], pics["n"])
+    gs, gn = Image.open(tmp_path / "s.gif"), Image.open(tmp_path / "n.gif")
+    assert np.array_equal(np.asarray(gs.convert("RGB")), np.asarray(gn.convert("RGB")))
