@@ -3,6 +3,7 @@
 import click
 
 from .base import Command
+from .shade import planning_bar
 from .options import (FiniteFloat, band_opt, check_stdout, cog_opt, creation_opt, curvature_opt, dtype_opt,
                       emit_json, json_opt, method_opt, output_opt, overwrite_opt, sky_quality_opt,
                       quicklook_opt, quiet_opt, tile_size_opt, verbose_opt, workers_opt,
@@ -66,7 +67,8 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
     report = sky_file(dem, output, directions=directions, weighting=weighting,
                       maxsearch=maxsearch, quality=quality, method=method, zscale=zscale,
                       curvature=curvature, band=band, workers=workers, tile_size=tile_size,
-                      dtype=dtype, creation_options=creation, cog=cog, overwrite=overwrite)
+                      dtype=dtype, creation_options=creation, cog=cog, overwrite=overwrite,
+                      plan_progress=planning_bar(quiet))
     if quicklook:
         write_quicklook(quicklook, read_intensity(output), overwrite=overwrite)
     if verbose:
