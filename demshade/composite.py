@@ -172,7 +172,8 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
         try:
             vrt = WarpedVRT(sds, **vrt_kw)
         except RasterioError as e:
-            raise InputError(f"{shadow}: cannot be resampled onto {imagery}'s grid ({e})") from None
+            raise InputError(f"{shadow}: cannot be resampled onto {imagery}'s grid "
+                             f"({rio_io.gdal_cause(e)})") from None
         alpha = [k for k, ci in enumerate(ids.colorinterp) if ci == ColorInterp.alpha]
         # an internal mask band (not nodata, not alpha) is kept as the output's mask
         per_dataset = MaskFlags.per_dataset in ids.mask_flag_enums[0]
@@ -184,7 +185,8 @@ def composite_file(shadow: str, imagery: str, dst: str, *, resampling="bilinear"
             try:
                 return _block(win)
             except RasterioError as e:
-                raise InputError(f"{imagery} or {shadow}: cannot read their cells ({e}); a file "
+                raise InputError(f"{imagery} or {shadow}: cannot read their cells "
+                                 f"({rio_io.gdal_cause(e)}); a file "
                                  "may be truncated or corrupt") from None
 
         landed = []  # some shadow value lands on the imagery (else: a copy of it)

@@ -265,3 +265,15 @@ def test_vrt_errors_name_gdals_cause(tmp_path, runner, cmd):
         assert "See previous exception" not in res.output
         assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
         assert not os.path.exists(tmp_path / "o.tif")
+
+
+def test_composite_read_errors_name_gdals_cause(tmp_path, runner):
+    shadow = write_tif(tmp_path / "shadow.tif", np.full((8, 8), 0.5, dtype="float32"),
+                       transform=T)
+    for cause, src in {"gone_7.tif": vrt(tmp_path / "missing.vrt", "gone_7.tif"),
+                       "Recursion detected": vrt(tmp_path / "loop.vrt", "loop.vrt")}.items():
+        for args in ([shadow, src], [src, shadow]):
+            res = runner.invoke(cli, ["composite", *args, "-o", str(tmp_path / "c.tif")])
+            assert res.exit_code == 1 and cause in res.output, res.output
+            assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
+            assert not os.path.exists(tmp_path / "c.tif")
