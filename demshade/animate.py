@@ -30,11 +30,16 @@ from . import writing
 from .api import resolve_options, shade_file, sun_at
 from .engine import default_workers
 from .errors import InputError, OutputError
+from .options import BASE_MB, DEFAULT_MEMORY_MB, human_mb
 
 FRAME_TAG = "DEMSHADE_FRAME"
 ANIMATION_FORMATS = {"gif": "GIF", "webp": "WEBP", "apng": "PNG"}
 #: Most frames one animation may have (a range, a sun path or a rotation).
 MAX_FRAMES = 100000
+#: Most frames shaded in one pass over the data (frames of one azimuth share it).
+LIGHTS_PER_PASS = 32
+#: Least share of the memory budget (MB over the base) that a pass run beside others gets.
+PASS_MB = 64.0
 
 
 @dataclass(frozen=True)
@@ -212,7 +217,9 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
         with rio_io.open_raster(over, "imagery") as ids, rio_io.open_raster(dem, "DEM") as dds:
             check_overlap(dds, ids, dem, over, "DEM")  # before any frame is shaded
     os.makedirs(frames_dir, exist_ok=True)
-    shading = {k: v for k, v in sorted(shade_kwargs.items()) if k not in ("tile_size",)}
+    # (tile size and memory limit change how, not what: a frame made under either is kept)
+    shading = {k: v for k, v in sorted(shade_kwargs.items())
+               if k not in ("tile_size", "memory_limit")}
     shading["dtype"] = dtype
     over_key = None if over is None else {"imagery": os.path.abspath(over), **ck}
     tags = [_tag(f, shading, over_key) for f in frames]
@@ -225,14 +232,19 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
                 raise OutputError(f"{path}: already exists; use --resume to keep finished "
                                   "frames or --overwrite to redo them")
         todo.append(k)
-    # frames sharing an azimuth are one pass over the data
+    # frames sharing an azimuth are one pass over the data, up to LIGHTS_PER_PASS of them
+    # (each holds an intensity array per tile and an open output)
     groups: dict[float, list[int]] = {}
     for k in todo:
         groups.setdefault(round(frames[k].azimuth, 9), []).append(k)
-    jobs = list(groups.values())
+    jobs = [ks[i:i + LIGHTS_PER_PASS] for ks in groups.values()
+            for i in range(0, len(ks), LIGHTS_PER_PASS)]
     workers = workers or default_workers()
-    parallel = max(1, min(workers, len(jobs)))
+    # passes run at once share --memory-limit: each plans within its share
+    budget = shade_kwargs.get("memory_limit") or DEFAULT_MEMORY_MB
+    parallel = max(1, min(workers, len(jobs), int((budget - BASE_MB) // PASS_MB)))
     inner = max(1, workers // parallel)
+    shade_kwargs = {**shade_kwargs, "memory_limit": BASE_MB + (budget - BASE_MB) / parallel}
 
     def run(ks):
         lights = [(frames[k].azimuth, frames[k].altitude) for k in ks]
@@ -348,6 +360,53 @@ def animation_kind(dst: str, kind: str | None = None) -> str:
                              "'demshade[video]' (imageio with ffmpeg), or use --gif/--webp") \
                 from None
     return kind
+
+
+#: Bytes per pixel of each frame held while one animation is assembled, over the frame
+#: image's own (pillow: 1 for grey, 4 for RGB): pillow keeps a palette (GIF, WebP) or a
+#: full copy (APNG, None) of every frame; MP4 adds an RGB array per frame, its padded
+#: copy and their stack. Measured on rmnp's frames: grey GIF 2.6, RGB GIF 4.8, RGB MP4
+#: 13.7 bytes per pixel in all.
+ASSEMBLY_BYTES = {"gif": 1, "webp": 1, "apng": None, "mp4": 9}
+
+
+def animation_mb(raster: str, frames: int, size: int, kinds) -> tuple[float, tuple[int, int]]:
+    """MB an animation of ``frames`` frames of ``raster`` (the DEM, or the imagery with
+    ``--over``) holds while it is assembled, and the frame size in pixels.
+
+    Every frame image is in memory at once (:func:`write_animation`): the longest side
+    is ``size`` px (never enlarged), 1 channel for shadows, 3 for colour imagery, plus
+    what the encoder keeps per frame (:data:`ASSEMBLY_BYTES`), with a quarter more for
+    what that leaves out; one frame is read at full resolution at a time; each frame's
+    path, tag and caption take about 2 KB; the encoders' modules about 32 MB.
+    """
+    from .composite import colour_bands
+
+    with rio_io.open_raster(raster, "raster") as ds:
+        w, h = ds.width, ds.height
+        colour = ds.count > 1 and len(colour_bands(ds.colorinterp)) == 3
+    k = min(1.0, size / max(w, h)) if size else 1.0
+    pw, ph = max(1, round(w * k)), max(1, round(h * k))
+    ch = 4 if colour else 1  # pillow holds RGB as 4 bytes a pixel
+    per_px = max(ch + (ch if ASSEMBLY_BYTES[kind] is None else ASSEMBLY_BYTES[kind])
+                 for kind in kinds)
+    total = frames * (1.25 * pw * ph * per_px + 2048) + 16.0 * w * h
+    return total / 2 ** 20 + 32.0, (pw, ph)
+
+
+def check_animation_memory(raster: str, frames: int, size: int, kinds, *, memory_limit=None):
+    """Refuse, before any frame is made, an animation that cannot be assembled within
+    ``memory_limit`` MB (default :data:`~demshade.options.DEFAULT_MEMORY_MB`)."""
+    limit = DEFAULT_MEMORY_MB if memory_limit is None else memory_limit
+    kinds = list(kinds)
+    if not kinds:
+        return
+    mb, (pw, ph) = animation_mb(raster, frames, size, kinds)
+    if BASE_MB + mb > limit:
+        raise InputError(f"{frames} frames of {pw} x {ph} px need about {human_mb(mb)} in memory "
+                         f"to assemble the {'/'.join(kinds)}, over --memory-limit {limit:g} MB; "
+                         "make fewer frames (--frames, a larger --azimuths/--altitudes step, "
+                         "a longer --every) or a smaller --size, or raise --memory-limit")
 
 
 def write_animation(dst: str, paths: list[str], frames: list[Frame], *, fps=12.0, size=800,

@@ -21,8 +21,8 @@ DEFAULT_MEMORY_MB = 1200.0
 #: Most rays across the disc: 1/100000 levels are finer than float32 output can matter
 #: (``--analytic`` is their limit).
 MAX_RAYS = 100_000
-#: Models that planning may hold at once (two methods, tile sizes tried while shrinking).
-PLANNED_MODELS = 8
+#: Models that planning may hold at once (two methods at two tile sizes; two while tiles shrink).
+PLANNED_MODELS = 4
 
 #: Quality presets: the method and, for the sweep, how many rows next to each
 #: cell are traced exactly and how many passes it makes (see README "Accuracy" for
@@ -168,7 +168,7 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if rays is not None:
         need = ray_table_mb(int(rays), len(lights), int(workers))
         if BASE_MB + need > memory_mb:
-            raise InputError(f"--rays {rays} needs about {_size(need)} for its ray tables, over "
+            raise InputError(f"--rays {rays} needs about {human_mb(need)} for its ray tables, over "
                              f"--memory-limit {memory_mb:g} MB; use fewer --rays or --analytic")
         if rays > MAX_RAYS:
             raise InputError(f"--rays {rays} is more than {MAX_RAYS}: levels of 1/{MAX_RAYS} are "
@@ -191,7 +191,7 @@ def ray_table_mb(rays: int, lights: int, workers: int) -> float:
     return rays * (64.0 + 8.0 * PLANNED_MODELS * lights + 16.0 * workers) / 2 ** 20
 
 
-def _size(mb: float) -> str:
+def human_mb(mb: float) -> str:
     return f"{mb / 1024:,.1f} GB" if mb >= 1024 else f"{mb:,.0f} MB"
 
 

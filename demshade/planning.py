@@ -9,7 +9,8 @@ import numpy as np
 
 from .errors import InputError
 from .grid import CellSizes
-from .options import BASE_MB, EARTH_RADIUS, REFRACTION_K, Options
+from .options import (BASE_MB, EARTH_RADIUS, PLANNED_MODELS, REFRACTION_K, Options, human_mb,
+                      ray_table_mb)
 from .shader import ShadowModel
 from .tiling import plan_tiles
 
@@ -106,6 +107,7 @@ def plan_sized(shape, cells, opts, stats):
     exceeds the memory limit is re-planned with smaller tiles, then fewer
     workers (see :func:`estimate`).
     """
+    check_tables(shape, opts)  # before any model is built
     asked = opts.tile_size
     cache = {}
 
@@ -145,6 +147,7 @@ def plan_sized(shape, cells, opts, stats):
         opts.method = model.method
     while estimate(model, tiles, opts)[0] > opts.memory_mb and size > MIN_TILE:
         size = max(MIN_TILE, size // 2)
+        cache.clear()  # hold two models at most while shrinking (see PLANNED_MODELS)
         model, tiles, reach, note = planned(model.method, size)
         note += f"; tiles of {size} cells to stay within --memory-limit {opts.memory_mb:g} MB"
     while estimate(model, tiles, opts)[0] > opts.memory_mb and opts.workers > 1:
@@ -153,6 +156,13 @@ def plan_sized(shape, cells, opts, stats):
         note += f"; {opts.workers} workers to stay within --memory-limit {opts.memory_mb:g} MB"
     peak = estimate(model, tiles, opts)[0]
     if peak > opts.memory_mb:
+        lights = _intensities(model)
+        per_light = 12.0 * (lights - 1) * max(_cells(t.core) for t in tiles) / 2 ** 20
+        if per_light > 0.5 * (peak - BASE_MB):
+            raise InputError(f"{lights} lights need about {human_mb(peak)} even with {size}-cell "
+                             f"tiles and one worker (one intensity array per light per tile), "
+                             f"over --memory-limit {opts.memory_mb:g} MB; give fewer lights "
+                             "(--light, or fewer frames per azimuth), or raise --memory-limit")
         raise InputError(f"this scene needs about {peak:,.0f} MB even with {size}-cell tiles and "
                          f"one worker (its halo is {max(max(t.halo) for t in tiles):,} cells); "
                          "raise --memory-limit, or bound the reach with --maxsearch and "
@@ -165,6 +175,54 @@ def plan_sized(shape, cells, opts, stats):
 MIN_TILE = 64
 
 
+def _azimuths(opts: Options) -> int:
+    """Distinct azimuths a plan needs horizons for (an upper bound: before the model)."""
+    return max(1, len({az for x in opts.lights for az in x.sun.azimuths()}))
+
+
+def _cells(window) -> int:
+    r0, r1, c0, c1 = window
+    return (r1 - r0) * (c1 - c0)
+
+
+def _intensities(model) -> int:
+    """Intensity arrays a tile holds at once: one per light (the sky keeps horizons only)."""
+    return len(model.lights) if model.horizon_floor is None else 1
+
+
+def azimuth_table_bytes(naz: int, shape) -> float:
+    """Bytes of one model's per-azimuth geometry: the march directions (3 float64 per
+    row) and the sweep lines (about 4 float64 per row or column)."""
+    rows, cols = shape
+    return naz * (24.0 * rows + 32.0 * max(rows, cols))
+
+
+def check_tables(shape, opts: Options):
+    """Refuse a plan whose option-sized tables alone exceed ``--memory-limit``.
+
+    These do not shrink with the tiles: the ray tables (``--rays`` x lights) and the
+    geometry of every azimuth (sky directions, lights) over the raster's rows, for up to
+    :data:`~demshade.options.PLANNED_MODELS` models while planning. Checked before any
+    model is built: building them is what would run out of memory.
+    """
+    rays = ray_table_mb(opts.rays, len(opts.lights), opts.workers) if opts.rays else 0.0
+    naz = _azimuths(opts)
+    az = PLANNED_MODELS * azimuth_table_bytes(naz, shape) / 2 ** 20
+    if BASE_MB + rays + az <= opts.memory_mb:
+        return
+    limit = f"over --memory-limit {opts.memory_mb:g} MB"
+    if rays >= az:
+        raise InputError(f"--rays {opts.rays} with {len(opts.lights)} light(s) needs about "
+                         f"{human_mb(rays)} for its ray tables, {limit}; use fewer --rays or "
+                         "--analytic")
+    what = (f"--directions {naz}" if opts.horizon_floor is not None
+            else f"{len(opts.lights)} lights in {naz} azimuths")
+    raise InputError(f"{what} over {shape[0]:,} x {shape[1]:,} cells need about {human_mb(az)} "
+                     f"for their per-azimuth tables, {limit}; use fewer "
+                     f"{'directions' if opts.horizon_floor is not None else 'azimuths'}, or "
+                     "raise --memory-limit")
+
+
 def tile_bytes(model, tile) -> float:
     """Estimated peak bytes while one tile is shaded (its arrays, not the base).
 
@@ -175,14 +233,13 @@ def tile_bytes(model, tile) -> float:
     and one buffer per thread of the tile: ``8 R (4 + inner)`` in all. The
     bounded exact trace adds the oriented copy and the corner maxima of
     :func:`~demshade.kernels.sweep.sweep_lit`, two masks and the pyramid,
-    about ``20.7 R``.
+    about ``20.7 R``. Each light past the first adds its float64 intensity and a
+    float32 copy of the core (``12 C``; the sky keeps horizons only).
     """
-    r0, r1, c0, c1 = tile.read
-    read = (r1 - r0) * (c1 - c0)
-    k0, k1, j0, j1 = tile.core
-    core = (k1 - k0) * (j1 - j0)
+    read = _cells(tile.read)
+    core = _cells(tile.core)
     naz = max(1, len(model.azimuths))
-    b = 8.0 * read + core * (8.0 * naz + 12.0)
+    b = 8.0 * read + core * (8.0 * naz + 12.0 + 12.0 * (_intensities(model) - 1))
     if model.method == "sweep":
         b += 8.0 * read * (3 + model.inner)
     elif model.method == "exact" and model.bounded:
@@ -194,7 +251,8 @@ def tile_bytes(model, tile) -> float:
 def estimate(model, tiles, opts) -> tuple[float, float]:
     """``(peak MB, seconds)`` expected for a plan on a machine like the bench's.
 
-    Peak = :data:`BASE_MB` + the largest tiles that can be in flight at once.
+    Peak = :data:`BASE_MB` + the largest tiles that can be in flight at once + the
+    model's tables (per-azimuth geometry, ray tables).
     Time per cell (2 cores, bench/speed.py and the real DEMs of
     bench/accuracy.py): sweep ``10 + 63 * passes`` ns per read cell and
     azimuth; the bounded exact trace on uniform grids ``30 + 0.13 * reach`` ns per
@@ -206,7 +264,14 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
     """
     conc = max(1, min(opts.workers, len(tiles)))
     sizes = sorted((tile_bytes(model, t) for t in tiles), reverse=True)
-    peak = BASE_MB + sum(sizes[:conc]) / 2 ** 20
+    # the model's own tables: per-azimuth geometry, each light's rays (and the reference
+    # method's per-tile copy of them)
+    rows, cols = model.dx_row.size, model.ncols
+    fixed = azimuth_table_bytes(max(1, len(model.azimuths)), (rows, cols))
+    if model.rays:
+        fixed += model.rays * (8.0 * len(model.lights)
+                               + (16.0 * conc if model.method == "reference" else 0.0))
+    peak = BASE_MB + (sum(sizes[:conc]) + fixed) / 2 ** 20
     naz = max(1, len(model.azimuths))
     read = sum((t.read[1] - t.read[0]) * (t.read[3] - t.read[2]) for t in tiles)
     core = sum((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in tiles)

@@ -6,7 +6,7 @@ import click
 
 from .base import Command
 from .options import (FiniteFloat, analytic_opt, band_opt, composite_opts, creation_opt, curvature_opt,
-                      dtype_opt, lambert_opt, method_opt, quality_opt, quiet_opt, rays_opt,
+                      dtype_opt, lambert_opt, memory_opt, method_opt, quality_opt, quiet_opt, rays_opt,
                       sun_diameter_opt, verbose_opt, workers_opt, zscale_opt)
 
 
@@ -60,6 +60,7 @@ from .options import (FiniteFloat, analytic_opt, band_opt, composite_opts, creat
 @curvature_opt
 @band_opt
 @workers_opt
+@memory_opt
 @dtype_opt("uint8", "frame")
 @creation_opt
 @click.option("--resume", is_flag=True, help="Keep frames already complete with these "
@@ -71,7 +72,8 @@ from .options import (FiniteFloat, analytic_opt, band_opt, composite_opts, creat
 def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, start, stop, every,
             tz, gif, webp, apng, mp4, fps, size, label, over, resampling, stretch, min_light,
             gamma, sun_diameter, rays, analytic, quality, method, lambert, zscale, curvature,
-            band, workers, dtype, creation_options, resume, overwrite, verbose, quiet):
+            band, workers, memory_limit, dtype, creation_options, resume, overwrite, verbose,
+            quiet):
     """Shade DEM under a moving sun: one georeferenced frame per position.
 
     A full rotation of the azimuth at one altitude (the default: 144 frames
@@ -128,6 +130,9 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
             spec = anim.azimuth_range(azimuths, altitudes if altitudes else altitude)
         else:
             spec = anim.rotation(frames or 144, altitude)
+        # every frame image is held while an animation is assembled: refuse before any frame
+        anim.check_animation_memory(over or dem, len(spec), size, [k for _, k in movies],
+                                    memory_limit=memory_limit)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
     # the one write guard over every file this run writes, before any work (exit 1):
@@ -152,7 +157,8 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
             composite_kwargs=dict(resampling=resampling, stretch=stretch, min_light=min_light,
                                   gamma=gamma),
             sun_diameter=sun_diameter, rays=None if analytic else rays, quality=quality,
-            method=method, lambert=lambert, zscale=zscale, curvature=curvature)
+            method=method, lambert=lambert, zscale=zscale, curvature=curvature,
+            memory_limit=memory_limit)
     finally:
         if bar is not None:
             bar.close()
