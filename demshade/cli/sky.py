@@ -4,10 +4,10 @@ import click
 
 from .base import Command
 from .shade import planning_bar
-from .options import (FiniteFloat, band_opt, check_stdout, cog_opt, creation_opt, curvature_opt, dtype_opt,
-                      emit_json, json_opt, method_opt, output_opt, overwrite_opt, sky_quality_opt,
-                      quicklook_opt, quiet_opt, tile_size_opt, verbose_opt, workers_opt,
-                      zscale_opt)
+from .options import (FiniteFloat, band_opt, check_stdout, cog_opt, creation_opt,
+                      curvature_opt, dtype_opt, emit_json, json_opt, memory_opt, method_opt,
+                      output_opt, overwrite_opt, quicklook_opt, quiet_opt, sky_quality_opt,
+                      tile_size_opt, verbose_opt, workers_opt, zscale_opt)
 
 
 @click.command(cls=Command, short_help="Sky-view factor (sky light) of a DEM.")
@@ -27,6 +27,7 @@ from .options import (FiniteFloat, band_opt, check_stdout, cog_opt, creation_opt
 @band_opt
 @workers_opt
 @tile_size_opt
+@memory_opt
 @dtype_opt()
 @quicklook_opt
 @creation_opt
@@ -37,7 +38,7 @@ from .options import (FiniteFloat, band_opt, check_stdout, cog_opt, creation_opt
 @quiet_opt
 @click.pass_context
 def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zscale, curvature,
-        band, workers, tile_size, dtype, quicklook, creation_options, cog, overwrite, as_json,
+        band, workers, tile_size, memory_limit, dtype, quicklook, creation_options, cog, overwrite, as_json,
         verbose, quiet):
     """Sky-view factor of DEM into OUTPUT: 1 on an open plain, less in valleys.
 
@@ -65,6 +66,7 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
     # the one write guard over every file this run writes, before any work (exit 1)
     guard_outputs([(output, "geotiff"), (quicklook, "quicklook")], [dem], overwrite)
     report = sky_file(dem, output, directions=directions, weighting=weighting,
+                      memory_limit=memory_limit,
                       maxsearch=maxsearch, quality=quality, method=method, zscale=zscale,
                       curvature=curvature, band=band, workers=workers, tile_size=tile_size,
                       dtype=dtype, creation_options=creation, cog=cog, overwrite=overwrite,
