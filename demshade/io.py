@@ -254,14 +254,20 @@ def open_raster(path: str, what: str = "raster"):
 
 
 def check_georeferencing(ds, path: str):
-    """Refuse a raster georeferenced only by ground control points or RPCs.
+    """Refuse a raster georeferenced only by ground control points, geolocation arrays or RPCs.
 
     Without a geotransform GDAL reports the identity transform (1-unit cells at
     the origin), so such a raster would be shaded, or composited, on the wrong
     ground. :class:`InputError` naming the ``gdalwarp`` command that grids it.
     """
-    if not ds.transform.is_identity:
-        return
+    import warnings
+
+    from rasterio.errors import NotGeoreferencedWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NotGeoreferencedWarning)  # said below, in one line
+        if not ds.transform.is_identity:
+            return
     try:
         points, gcp_crs = ds.gcps
     except Exception:  # noqa: BLE001 - a driver without GCP support has none
@@ -276,6 +282,12 @@ def check_georeferencing(ds, path: str):
                          f"{'s' if n != 1 else ''} (GCPs), not a grid; warp it first: "
                          f"gdalwarp -t_srs {srs} "
                          f"{path} warped.tif")
+    geoloc = {}
+    with contextlib.suppress(Exception):
+        geoloc = ds.tags(ns="GEOLOCATION")
+    if geoloc.get("X_DATASET") or geoloc.get("Y_DATASET"):
+        raise InputError(f"{path}: georeferenced only by geolocation arrays, not a grid; warp "
+                         f"it first: gdalwarp -geoloc -t_srs EPSG:4326 {path} warped.tif")
     if getattr(ds, "rpcs", None) is not None:
         raise InputError(f"{path}: georeferenced only by rational polynomial coefficients "
                          "(RPCs), not a grid; warp it first: gdalwarp -rpc -t_srs EPSG:4326 "

@@ -208,7 +208,7 @@ def vertical_crs_unit(crs) -> tuple[str, float, str] | None:
         wkt = crs.to_wkt()
     except Exception:  # noqa: BLE001 - no WKT, no vertical axis to read
         return None
-    m = re.search(r"(VERT_CS|VERTCRS|VERTICALCRS)\[", wkt)
+    m = re.search(r"(VERT_CS|VERTCS|VERTCRS|VERTICALCRS)\[", wkt)
     if not m:
         return None
     node = _block(wkt, m.end() - 1)

@@ -109,3 +109,28 @@ def test_a_grid_with_gcps_too_is_shaded_on_its_grid(runner, tmp_path):
     with rasterio.open(tmp_path / "a.tif") as a, rasterio.open(tmp_path / "b.tif") as b:
         np.testing.assert_array_equal(a.read(), b.read())
         assert a.transform == b.transform
+
+
+def test_geolocation_arrays_only_are_refused(runner, tmp_path):
+    # swath-style data (netCDF/HDF): a longitude and a latitude array instead of a grid
+    z = rough_terrain(32, 32, seed=8, relief=200.0).astype("float32")
+    write_tif(tmp_path / "z.tif", z, crs=None)
+    lon, lat = np.meshgrid(np.linspace(-80, -79.9, 32), np.linspace(35.1, 35.0, 32))
+    write_tif(tmp_path / "lon.tif", lon.astype("float64"), crs=None)
+    write_tif(tmp_path / "lat.tif", lat.astype("float64"), crs=None)
+    vrt = tmp_path / "swath.vrt"
+    md = "".join(f'<MDI key="{k}">{v}</MDI>' for k, v in (
+        ("SRS", "EPSG:4326"), ("X_DATASET", str(tmp_path / "lon.tif")), ("X_BAND", "1"),
+        ("Y_DATASET", str(tmp_path / "lat.tif")), ("Y_BAND", "1"), ("PIXEL_OFFSET", "0"),
+        ("LINE_OFFSET", "0"), ("PIXEL_STEP", "1"), ("LINE_STEP", "1")))
+    vrt.write_text(f'<VRTDataset rasterXSize="32" rasterYSize="32"><Metadata domain='
+                   f'"GEOLOCATION">{md}</Metadata><VRTRasterBand dataType="Float32" band="1">'
+                   '<SimpleSource><SourceFilename relativeToVRT="1">z.tif</SourceFilename>'
+                   '<SourceBand>1</SourceBand></SimpleSource></VRTRasterBand></VRTDataset>')
+    with rasterio.open(vrt) as ds:
+        assert ds.transform.is_identity and ds.tags(ns="GEOLOCATION")["X_DATASET"]
+    r = runner.invoke(cli, ["shade", str(vrt), "-o", str(tmp_path / "o.tif")])
+    assert r.exit_code == 1
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("Error")]
+    assert len(errors) == 1 and "geolocation arrays" in errors[0]
+    assert "gdalwarp -geoloc" in errors[0]
