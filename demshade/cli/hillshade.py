@@ -24,7 +24,8 @@ from .options import (FINITE, FiniteFloat, band_opt, check_stdout, cog_opt, crea
 @click.option("--igor", "mode", flag_value="igor",
               help="Igor Kaschik's slope-and-aspect shading (ignores --altitude).")
 @click.option("-z", "--zfactor", default=None, type=FiniteFloat(min=0, min_open=True),
-              help="Metres per elevation unit. Default: from the band's unit metadata, else 1.")
+              help="Metres per elevation unit. Default: the band's unit, else the CRS's "
+                   "vertical or linear unit, metres for geographic CRSs (1 with -s).")
 @click.option("-s", "--scale", default=None, type=FiniteFloat(min=0, min_open=True),
               help="gdaldem's constant horizontal scale (111120 for degrees). Default: true "
                    "ground metres per row from the CRS, so no scale is ever needed.")

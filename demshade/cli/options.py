@@ -171,8 +171,10 @@ def method_opt(choices=("reference", "march", "exact", "sweep", "local")):
 
 zscale_opt = click.option("-z", "--zscale", default=None,
                           type=FiniteFloat(min=0, min_open=True),
-                          help="Metres per elevation unit (0.3048 for feet). Default: from the "
-                               "band's unit metadata (m, ft, US survey foot), else 1.")
+                          help="Metres per elevation unit (0.3048 for feet). Default: the "
+                               "band's unit (m, ft, US survey foot, ...), else the CRS's vertical "
+                               "or linear unit, metres for geographic CRSs; said on stderr when "
+                               "not the metre.")
 curvature_opt = click.option("--curvature/--no-curvature", default=None,
                              help="Force Earth curvature and refraction (k = 0.13) on or off. "
                                   "Default: on when the bulge at the longest possible shadow "
