@@ -131,8 +131,8 @@ def output_profile(grid: Grid, dtype: str, nodata, creation: dict | None = None)
 #: what each kind of output may be called: extensions, whether ``-`` (stdout) may stand
 #: for it, and the hint a refusal gives
 KINDS = {
-    "geotiff": ((".tif", ".tiff"), True, "it is a GeoTIFF: name it .tif or .tiff, or - for "
-                                         "stdout"),
+    "geotiff": ((".tif", ".tiff"), True, "it is a GeoTIFF: name it .tif or .tiff (or - for "
+                                         "stdout)"),
     "composite": ((".tif", ".tiff", ".png", ".jpg", ".jpeg", ".webp"), True,
                   "use .tif for a GeoTIFF or .png, .jpg, .webp for an image"),
     "quicklook": ((".png", ".jpg", ".jpeg", ".webp"), False,
@@ -185,10 +185,6 @@ def guard_outputs(outputs, inputs=(), overwrite: bool = False):
         if path.startswith("/vsi") or re.match(r"^[a-z][a-z0-9+]*://", path):
             raise OutputError(f"{path}: demshade writes local files, not GDAL virtual paths; "
                               "write a file and copy it there")
-        ext = os.path.splitext(path)[1].lower()
-        if ext not in exts:
-            raise OutputError(f"{path}: {'no extension' if not ext else 'the extension ' + ext} "
-                              f"does not name what is written; {hint}")
         if os.path.isdir(path):
             raise OutputError(f"{path}: is a directory; give an output file name")
         exists = os.path.lexists(path)
@@ -209,6 +205,11 @@ def guard_outputs(outputs, inputs=(), overwrite: bool = False):
                                   "give each output its own path")
         for key in keys:
             seen[key] = path
+        ext = os.path.splitext(path)[1].lower()
+        if ext not in exts:
+            why = f"the extension {ext} does not match what is written" if ext else \
+                "has no extension"
+            raise OutputError(f"{path}: {why}; {hint}")
         if exists and not overwrite and kind not in _EXISTS_HANDLED:
             raise OutputError(f"{path}: already exists; use --overwrite to replace it")
         parent = os.path.dirname(os.path.abspath(path))
@@ -312,6 +313,17 @@ def _dataset_files(src: str, depth: int = 0, seen=None) -> list[str]:
 
 # -- temporary files and publishing ------------------------------------------------------
 
+#: called before each window is written and before each file is published; the CLI sets
+#: it to raise the signal that ended a run when its exception was swallowed (no signal
+#: handlers are installed by the library)
+interrupt_check = None
+
+
+def _interrupted():
+    if interrupt_check is not None:
+        interrupt_check()
+
+
 #: the mark in every temporary name (``.NAME.demshade-HOST-PID-RANDOM.part``)
 TEMP_MARK = ".demshade-"
 _HOST = re.sub(r"[^A-Za-z0-9]", "", socket.gethostname())[:24] or "host"
@@ -404,6 +416,7 @@ def publish(tmp: str, dst: str, overwrite: bool = True):
     same target): ``renameat2(RENAME_NOREPLACE)`` where the kernel has it, else a hard
     link then unlink, else (file systems without hard links) a check then a rename.
     """
+    _interrupted()
     os.chmod(tmp, 0o666 & ~_umask())
     if overwrite:
         os.replace(tmp, dst)
@@ -639,8 +652,8 @@ def check_creation(profile: dict, cog: dict | None = None, dst: str = "output"):
         raise OutputError(f"{dst}: {where} refused a creation option ({said[0]}); fix or drop "
                           "that --co")
     if errors:
-        raise OutputError(f"{dst}: {where} cannot write this output with these creation "
-                          f"options ({errors[0]}); fix or drop the --co")
+        raise OutputError(f"{dst}: {where} cannot write a {prof['dtype']} output with these "
+                          f"creation options ({errors[0]}); fix or drop the --co")
 
 
 def _cog_options(options: dict, dtype: str) -> dict:
@@ -803,6 +816,7 @@ class AtomicRaster:
     def write_bands(self, window, data: np.ndarray, mask: np.ndarray | None = None):
         """Write all bands ``data[band, rows, cols]`` of one window, and a dataset mask
         (0 = nodata, 255 = valid) when given."""
+        _interrupted()
         r0, r1, c0, c1 = window
         try:
             w = Window(c0, r0, c1 - c0, r1 - r0)
@@ -813,6 +827,7 @@ class AtomicRaster:
             raise self._failed(e) from None
 
     def write(self, window, data: np.ndarray):
+        _interrupted()
         r0, r1, c0, c1 = window
         try:
             self.ds.write(data, 1, window=Window(c0, r0, c1 - c0, r1 - r0))
@@ -847,6 +862,7 @@ class AtomicRaster:
                                       "(see its messages above); check --co options")
                 if self.cog is not None:
                     self.tmp = to_cog(self.tmp, self.cog, self.profile["dtype"], self.dst)
+                _interrupted()
                 if self.dst == "-":
                     to_stdout(self.tmp)
                 else:

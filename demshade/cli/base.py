@@ -6,6 +6,7 @@ stdout); 2 a usage error (a bad option); 130 Ctrl-C; 143 SIGTERM; 129 SIGHUP. A 
 ends the run like Ctrl-C: temporary files are removed and nothing is published.
 """
 
+import contextlib
 import signal
 import sys
 import threading
@@ -29,17 +30,35 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
+_PENDING: list = []  # signals received and not yet turned into the end of the run
+
+
 def _on_signal(signum, frame):
-    # later signals while we clean up are ignored: one line, one exit
-    for name in SIGNALS:
-        if hasattr(signal, name):
-            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    _PENDING.append(signum)
     raise Terminated(signum)
+
+
+def check_signals():
+    """Raise :class:`Terminated` for a signal whose exception was swallowed where it landed
+    (a ctypes callback, e.g. numba compiling, prints and drops exceptions): the atomic
+    writers call this before each write and before publishing."""
+    if _PENDING:
+        raise Terminated(_PENDING[0])
+
+
+def _unraisable(hook):
+    def quiet(unraisable):
+        if isinstance(unraisable.exc_value, Terminated):
+            return  # not lost: check_signals raises it again where it can end the run
+        hook(unraisable)
+    return quiet
 
 
 def _install_signals():
     """Turn SIGTERM and SIGHUP into :class:`Terminated` (CLI only, main thread only);
-    returns the previous handlers."""
+    returns what to restore."""
+    from .. import writing
+
     old = {}
     if threading.current_thread() is not threading.main_thread():
         return old
@@ -51,14 +70,26 @@ def _install_signals():
             prev = signal.getsignal(sig)
             if prev is signal.SIG_IGN:  # nohup: the user asked to ignore it
                 continue
+            if prev is not _on_signal:
+                _PENDING.clear()
             signal.signal(sig, _on_signal)
             old[sig] = prev
         except (ValueError, OSError):
             pass
+    if old:
+        old["unraisable"] = sys.unraisablehook
+        old["check"] = writing.interrupt_check
+        sys.unraisablehook = _unraisable(sys.unraisablehook)
+        writing.interrupt_check = check_signals
     return old
 
 
 def _restore_signals(old):
+    from .. import writing
+
+    if "unraisable" in old:
+        sys.unraisablehook = old.pop("unraisable")
+        writing.interrupt_check = old.pop("check")
     for sig, prev in old.items():
         try:
             signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
@@ -66,11 +97,16 @@ def _restore_signals(old):
             pass
 
 
-def _ended(what: str, code: int):
+def _ended(what: str, code: int, after: bool = False):
     from ..writing import remove_live_temps
 
+    for name in SIGNALS:  # one line, one exit: later signals are ignored from here
+        with contextlib.suppress(ValueError, OSError, AttributeError):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
     remove_live_temps()
-    click.echo(f"demshade: {what}; no output was written", err=True)
+    _PENDING.clear()
+    click.echo(f"demshade: {what}; " + ("the run had already finished" if after
+                                        else "no output was written"), err=True)
     sys.exit(code)
 
 
@@ -83,7 +119,11 @@ def translate_errors(invoke, ctx):
     """
     old = _install_signals()
     try:
-        return invoke(ctx)
+        result = invoke(ctx)
+        if _PENDING and old:  # a signal whose exception was swallowed, seen too late
+            name = signal.Signals(_PENDING[0]).name
+            _ended(SIGNALS.get(name, name), 128 + _PENDING[0], after=True)
+        return result
     except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
         raise
     except InputError as e:

@@ -1,0 +1,433 @@
+"""The one write guard, atomic publishing, GDAL write errors, signals and stdout (#12, 8-12, 14).
+
+Every case checks what the user sees (exit code, one line naming the problem) and that
+nothing was destroyed or left behind: inputs byte for byte, no output, no temporary file.
+"""
+
+import gzip
+import hashlib
+import logging
+import os
+import signal
+import stat
+import subprocess
+import sys
+import tarfile
+import time
+import zipfile
+
+import numpy as np
+import pytest
+import rasterio
+
+from demshade import writing
+from demshade.cli.main import cli
+from demshade.errors import OutputError
+
+from conftest import rough_terrain, write_tif
+
+
+def _digest(path):
+    return hashlib.sha256(open(path, "rb").read()).hexdigest()
+
+
+def _tree(root):
+    """Every entry under ``root`` (hidden temporary files included) with its content hash."""
+    out = {}
+    for dirpath, dirs, files in os.walk(root):
+        for name in files + dirs:
+            p = os.path.join(dirpath, name)
+            out[os.path.relpath(p, root)] = (_digest(p) if os.path.isfile(p)
+                                             and not os.path.islink(p) else os.path.islink(p))
+    return out
+
+
+def _one_line(output):
+    lines = [ln for ln in output.strip().splitlines() if ln.strip()]
+    assert lines and "Traceback" not in output, output
+    return lines[-1]
+
+
+@pytest.fixture
+def work(tmp_path):
+    d = tmp_path / "w"
+    d.mkdir()
+    dem = write_tif(d / "dem.tif", rough_terrain(40, 40, seed=1).astype("float32"))
+    return d, dem
+
+
+def _refused(runner, args, root, text, code=1):
+    before = _tree(root)
+    r = runner.invoke(cli, args)
+    assert r.exit_code == code, r.output
+    assert text in _one_line(r.output), r.output
+    assert _tree(root) == before  # nothing written, nothing left, inputs untouched
+    return r
+
+
+# -- the guard: inputs ---------------------------------------------------------------------
+
+def test_quicklook_or_gif_that_is_the_dem_is_refused(runner, work):
+    d, dem = work
+    os.symlink(dem, d / "look.png")  # a symlink that resolves to the input
+    os.link(dem, d / "anim.gif")  # a hard link: same inode, another name
+    _refused(runner, ["shade", dem, "-o", str(d / "o.tif"), "--quicklook", str(d / "look.png"),
+                      "--overwrite"], d, "is the input")
+    _refused(runner, ["sky", dem, "-o", str(d / "o.tif"), "--quicklook", str(d / "look.png"),
+                      "--overwrite"], d, "is the input")
+    _refused(runner, ["animate", dem, "-o", str(d / "frames"), "--frames", "2", "--gif",
+                      str(d / "anim.gif"), "--overwrite"], d, "is the input")
+    # the DEM's own name is refused too (and never becomes a preview)
+    _refused(runner, ["shade", dem, "-o", str(d / "o.tif"), "--quicklook", dem, "--overwrite"],
+             d, "is the input")
+
+
+def _archive(d, dem, kind):
+    if kind == "zip":
+        path = d / "d.zip"
+        with zipfile.ZipFile(path, "w") as z:
+            z.write(dem, "dem.tif")
+        return path, f"/vsizip/{path}/dem.tif"
+    if kind == "tar":
+        path = d / "d.tar"
+        with tarfile.open(path, "w") as t:
+            t.add(dem, "dem.tif")
+        return path, f"/vsitar/{path}/dem.tif"
+    path = d / "dem.tif.gz"
+    path.write_bytes(gzip.compress(open(dem, "rb").read()))
+    return path, f"/vsigzip/{path}"
+
+
+@pytest.mark.parametrize("kind", ["zip", "tar", "gzip"])
+def test_the_archive_behind_a_vsi_path_is_an_input(runner, work, kind):
+    d, dem = work
+    archive, vsi = _archive(d, dem, kind)
+    with rasterio.open(vsi) as ds:  # GDAL reads it
+        assert ds.width == 40
+    os.symlink(archive, d / "alias.tif")  # named like an output, resolves to the archive
+    _refused(runner, ["shade", vsi, "-o", str(d / "alias.tif"), "--overwrite"], d, "is the input")
+    _refused(runner, ["hillshade", vsi, "-o", str(d / "alias.tif"), "--overwrite"], d,
+             "is the input")
+    # the archive's own name: refused as well (a zip is not what shade writes)
+    _refused(runner, ["shade", vsi, "-o", str(archive), "--overwrite"], d, str(archive))
+
+
+def test_a_vrts_sources_are_inputs_nested_and_relative(runner, work):
+    d, dem = work
+    sub = d / "sub"
+    sub.mkdir()
+
+    def vrt(path, src):
+        path.write_text(
+            '<VRTDataset rasterXSize="40" rasterYSize="40"><SRS>EPSG:32612</SRS>'
+            "<GeoTransform>500000,30,0,5000000,0,-30</GeoTransform>"
+            '<VRTRasterBand dataType="Float32" band="1"><SimpleSource>'
+            f'<SourceFilename relativeToVRT="1">{src}</SourceFilename>'
+            "<SourceBand>1</SourceBand></SimpleSource></VRTRasterBand></VRTDataset>")
+        return str(path)
+
+    inner = vrt(sub / "inner.vrt", "../dem.tif")
+    outer = vrt(d / "outer.vrt", "sub/inner.vrt")
+    for args in (["shade", outer, "-o", dem, "--overwrite"],
+                 ["sky", outer, "-o", dem, "--overwrite"],
+                 ["shade", inner, "-o", dem, "--overwrite"]):
+        r = _refused(runner, args, d, "is the input")
+        assert "reads it" in r.output
+    assert writing.local_file(f"/vsizip/{d}/x.zip/a.tif") is None  # no such archive
+
+
+def test_composite_and_shade_over_refuse_their_inputs(runner, work):
+    d, dem = work
+    shadow = str(d / "s.tif")
+    assert runner.invoke(cli, ["shade", dem, "-o", shadow]).exit_code == 0
+    os.symlink(shadow, d / "s_alias.png")
+    _refused(runner, ["composite", shadow, dem, "-o", str(d / "s_alias.png"), "--overwrite"], d,
+             "is the input")
+    _refused(runner, ["composite", shadow, dem, "-o", dem, "--overwrite"], d, "is the input")
+    _refused(runner, ["shade", dem, "--over", shadow, "-o", shadow, "--overwrite"], d,
+             "is the input")
+
+
+# -- the guard: devices, other outputs, existing files, extensions ---------------------------
+
+def _nodes(d):
+    fifo = d / "fifo.tif"
+    os.mkfifo(fifo)
+    nodes = [fifo]
+    os.symlink(os.devnull, d / "null.tif")
+    nodes.append(d / "null.tif")
+    try:  # a real device node where the test may make one (root)
+        os.mknod(d / "full.tif", 0o600 | stat.S_IFCHR, os.makedev(1, 7))
+        nodes.append(d / "full.tif")
+    except (PermissionError, OSError):
+        pass
+    return nodes
+
+
+@pytest.mark.parametrize("cmd", ["shade", "hillshade", "sky"])
+def test_devices_and_fifos_are_never_replaced(runner, work, cmd):
+    d, dem = work
+    for node in _nodes(d):
+        before = os.stat(node).st_mode, os.lstat(node).st_mode
+        r = runner.invoke(cli, [cmd, dem, "-o", str(node), "--overwrite"])
+        assert r.exit_code == 1 and "not a regular file" in _one_line(r.output), r.output
+        assert (os.stat(node).st_mode, os.lstat(node).st_mode) == before
+    os.mkfifo(d / "fifo.png")
+    r = runner.invoke(cli, [cmd, dem, "-o", str(d / "o.tif"), "--overwrite"]
+                      + (["--quicklook", str(d / "fifo.png")] if cmd != "hillshade" else []))
+    if cmd != "hillshade":
+        assert r.exit_code == 1 and "not a regular file" in r.output, r.output
+        assert not (d / "o.tif").exists()
+    assert stat.S_ISFIFO(os.stat(d / "fifo.png").st_mode)
+
+
+def test_two_outputs_of_one_run_are_one_file(runner, work, tmp_path):
+    d, dem = work
+    _refused(runner, ["shade", dem, "-o", str(d / "o.tif"), "--quicklook", str(d / "o.tif")], d,
+             "another output")
+    _refused(runner, ["animate", dem, "-o", str(d / "f"), "--frames", "2", "--apng",
+                      str(d / "f" / "a.png"), "--webp", str(d / "a.webp"), "--gif",
+                      str(d / "f" / "frame_0001.tif")], d, "")
+    from demshade.api import shade_file
+    with pytest.raises(OutputError, match="another output"):
+        shade_file(dem, [str(d / "a.tif"), str(d / "." / "a.tif")], lights=[(0, 30), (90, 30)])
+    assert not (d / "a.tif").exists()
+
+
+EXISTING = [
+    ["shade", "{dem}", "-o", "{x}.tif"],
+    ["shade", "{dem}", "-o", "{d}/o.tif", "--quicklook", "{x}.png"],
+    ["hillshade", "{dem}", "-o", "{x}.tif"],
+    ["sky", "{dem}", "-o", "{x}.tif"],
+    ["composite", "{dem}", "{dem}", "-o", "{x}.png"],
+    ["shade", "{dem}", "--over", "{dem}", "-o", "{x}.tif"],
+    ["animate", "{dem}", "-o", "{d}/f", "--frames", "2", "--gif", "{x}.gif"],
+]
+
+
+@pytest.mark.parametrize("args", EXISTING, ids=[" ".join(a[:1] + a[-2:-1]) for a in EXISTING])
+def test_an_existing_output_is_exit_1_in_every_command(runner, work, args):
+    d, dem = work
+    ext = os.path.splitext(args[-1])[1]
+    (d / f"x{ext}").write_bytes(b"keep me")
+    args = [a.format(dem=dem, d=d, x=d / "x") for a in args]
+    _refused(runner, args, d, "--overwrite")
+    assert (d / f"x{ext}").read_bytes() == b"keep me"
+
+
+BAD_EXT = [
+    (["shade", "{dem}", "-o", "{d}/s.png"], ".png"),
+    (["shade", "{dem}", "-o", "{d}/s"], "no extension"),
+    (["hillshade", "{dem}", "-o", "{d}/h.jpg"], ".jpg"),
+    (["sky", "{dem}", "-o", "{d}/s.webp"], ".webp"),
+    (["shade", "{dem}", "-o", "{d}/o.tif", "--quicklook", "{d}/q.xyz"], ".xyz"),
+    (["sky", "{dem}", "-o", "{d}/o.tif", "--quicklook", "{d}/q.tif"], ".tif"),
+    (["composite", "{dem}", "{dem}", "-o", "{d}/c.gif"], ".gif"),
+    (["animate", "{dem}", "-o", "{d}/f", "--frames", "2", "--gif", "{d}/a.webp"], ".gif"),
+    (["animate", "{dem}", "-o", "{d}/f", "--frames", "2", "--mp4", "{d}/a.gif"], ".mp4"),
+]
+
+
+@pytest.mark.parametrize("args,text", BAD_EXT, ids=[a[0][0] + " " + a[1] for a in BAD_EXT])
+def test_an_extension_that_does_not_name_the_output_is_refused_first(runner, work, args, text):
+    d, dem = work
+    args = [a.format(dem=dem, d=d) for a in args]
+    r = runner.invoke(cli, args)
+    if "MP4 output needs" in r.output:
+        pytest.skip("the video extra is not installed")
+    assert r.exit_code == 1 and text in _one_line(r.output), r.output
+    assert sorted(os.listdir(d)) == ["dem.tif"]  # no output, no frames folder, no temp file
+
+
+# -- GDAL errors while writing, creation options before work -----------------------------
+
+@pytest.mark.parametrize("args,text", [
+    (["--co", "COMPRESS=JPEG"], "JPEG"),
+    (["--cog", "--co", "BLOCKSIZE=7"], "BLOCKSIZE"),
+    (["--cog", "--co", "COMPRESS=JPEG"], "JPEG"),
+])
+def test_creation_options_gdal_cannot_write_fail_before_work(runner, work, args, text,
+                                                            monkeypatch):
+    d, dem = work
+    from demshade import shader
+    calls = []
+    real = shader.ShadowModel.shade_tile
+    monkeypatch.setattr(shader.ShadowModel, "shade_tile",
+                        lambda self, *a, **k: calls.append(1) or real(self, *a, **k))
+    _refused(runner, ["shade", dem, "-o", str(d / "o.tif"), *args], d, text)
+    assert not calls  # refused before any tile was shaded
+
+
+def test_a_gdal_error_while_writing_publishes_nothing(work):
+    d, dem = work
+    from demshade.grid import Grid
+    with rasterio.open(dem) as ds:
+        grid = Grid(ds.transform, ds.crs, (ds.height, ds.width), None)
+    prof = writing.output_profile(grid, "float32", None)
+    dst = d / "o.tif"
+    with pytest.raises(OutputError, match="boom"):
+        with writing.AtomicRaster(str(dst), prof) as sink:
+            sink.write((0, 40, 0, 40), np.zeros((40, 40), "float32"))
+            # what rasterio logs for a GDAL failure it does not raise (a flush, a close)
+            logging.getLogger("rasterio._err").info(
+                "GDAL signalled an error: err_no=1, msg='boom'")
+    assert sorted(os.listdir(d)) == ["dem.tif"]
+    assert logging.getLogger("rasterio").level == logging.NOTSET  # left as it was
+
+
+def test_blocks_gdal_threads_failed_to_compress_are_found(tmp_path):
+    """GDAL's compression threads report a failure only on stderr; the block is missing."""
+    prof = dict(driver="GTiff", width=64, height=64, count=1, dtype="float32", tiled="YES",
+                blockxsize=32, blockysize=32, compress="DEFLATE")
+    good = str(tmp_path / "good.tif")
+    with rasterio.open(good, "w", **prof) as ds:
+        ds.write(np.ones((1, 64, 64), "float32"))
+    assert writing.missing_blocks(good) == 0
+    bad = str(tmp_path / "bad.tif")
+    with rasterio.Env(GDAL_NUM_THREADS="2"):
+        with rasterio.open(bad, "w", **dict(prof, compress="JPEG")) as ds:
+            try:
+                ds.write(np.ones((1, 64, 64), "float32"))
+            except Exception:  # noqa: BLE001 - depending on GDAL, raised or only printed
+                pass
+    assert writing.missing_blocks(bad) > 0
+    sparse = str(tmp_path / "sparse.tif")
+    with rasterio.open(sparse, "w", **dict(prof, sparse_ok="TRUE")):
+        pass
+    assert writing.missing_blocks(sparse, sparse_ok=True) == 0
+
+
+# -- two runs on one target ----------------------------------------------------------------
+
+@pytest.mark.parametrize("how", ["renameat2", "link", "rename"])
+def test_publish_without_overwrite_never_replaces_a_file_that_appeared(tmp_path, monkeypatch,
+                                                                       how):
+    import errno
+    if how != "renameat2":
+        monkeypatch.setattr(writing, "_RENAMEAT2", [None])
+    if how == "rename":
+        def no_links(src, dst):
+            raise OSError(errno.EPERM, "no hard links here")
+        monkeypatch.setattr(writing.os, "link", no_links)
+    dst = tmp_path / "o.tif"
+    tmp = writing.new_temp(str(dst))
+    open(tmp, "wb").write(b"ours")
+    dst.write_bytes(b"theirs")  # another run finished first
+    with pytest.raises(OutputError, match="appeared while"):
+        writing.publish(tmp, str(dst), overwrite=False)
+    assert dst.read_bytes() == b"theirs"
+    writing.discard(tmp)
+    tmp = writing.new_temp(str(tmp_path / "p.tif"))
+    open(tmp, "wb").write(b"ours")
+    writing.publish(tmp, str(tmp_path / "p.tif"), overwrite=False)
+    assert (tmp_path / "p.tif").read_bytes() == b"ours"
+    assert sorted(os.listdir(tmp_path)) == ["o.tif", "p.tif"]
+    mode = os.stat(tmp_path / "p.tif").st_mode & 0o777
+    assert mode == 0o666 & ~writing._umask()  # a new file's permissions, not mkstemp's 0600
+
+
+def test_a_target_that_appears_mid_run_is_kept_and_the_run_fails(runner, work, monkeypatch):
+    d, dem = work
+    out = d / "o.tif"
+    real = writing.AtomicRaster.write
+
+    def racing(self, window, data):
+        if not out.exists():
+            out.write_bytes(b"the other run's map")
+        return real(self, window, data)
+
+    monkeypatch.setattr(writing.AtomicRaster, "write", racing)
+    r = runner.invoke(cli, ["shade", dem, "-o", str(out)])
+    assert r.exit_code == 1 and "appeared while" in _one_line(r.output), r.output
+    assert out.read_bytes() == b"the other run's map"
+    assert sorted(os.listdir(d)) == ["dem.tif", "o.tif"]
+    # with --overwrite the last run wins, as asked
+    assert runner.invoke(cli, ["shade", dem, "-o", str(out), "--overwrite"]).exit_code == 0
+    with rasterio.open(out) as ds:
+        assert ds.width == 40
+
+
+# -- stale temporary files -----------------------------------------------------------------
+
+def _dead_pid():
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_a_stale_part_of_a_killed_run_is_removed_by_the_next_run(runner, work):
+    d, dem = work
+    host = writing._HOST
+    stale = d / f".o.tif.demshade-{host}-{_dead_pid()}-abcd1234.part"
+    stale_cog = d / f".o.tif.demshade-{host}-{_dead_pid()}-efgh5678.cog.part"
+    alive = d / f".o.tif.demshade-{host}-{os.getpid()}-ijkl9012.part"  # a live run's
+    other_host = d / ".o.tif.demshade-elsewhere-1-mnop3456.part"
+    foreign = d / ".o.tif.backup.part"  # not a demshade name
+    other_target = d / f".x.tif.demshade-{host}-{_dead_pid()}-qrst7890.part"
+    for p in (stale, stale_cog, alive, other_host, foreign, other_target):
+        p.write_bytes(b"x")
+    assert runner.invoke(cli, ["shade", dem, "-o", str(d / "o.tif")]).exit_code == 0
+    assert not stale.exists() and not stale_cog.exists()
+    assert all(p.exists() for p in (alive, other_host, foreign, other_target))
+
+
+# -- signals -------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def slow_dem(tmp_path_factory):
+    d = tmp_path_factory.mktemp("slow")
+    return write_tif(d / "big.tif", rough_terrain(240, 240, seed=3, relief=600).astype("float32"))
+
+
+def _run_until_part(args, where, env):
+    proc = subprocess.Popen([sys.executable, "-m", "demshade.cli", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t0 = time.time()
+    while time.time() - t0 < 60:
+        if any(writing.TEMP_MARK in n for n in os.listdir(where)) or proc.poll() is not None:
+            break
+        time.sleep(0.02)
+    return proc
+
+
+@pytest.mark.parametrize("sig,code,text,to_stdout", [
+    (signal.SIGTERM, 143, "terminated", False), (signal.SIGHUP, 129, "hung up", False),
+    (signal.SIGTERM, 143, "terminated", True)], ids=["TERM", "HUP", "TERM -o -"])
+def test_sigterm_and_sighup_clean_up_like_ctrl_c(slow_dem, tmp_path, sig, code, text, to_stdout):
+    out_dir = tmp_path / "out"
+    tmpdir = tmp_path / "tmp"
+    out_dir.mkdir()
+    tmpdir.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmpdir))
+    out = "-" if to_stdout else str(out_dir / "s.tif")
+    args = ["shade", slow_dem, "-o", out, "--method", "reference", "-e", "3", "--rays", "20",
+            "--tile-size", "32", "-j", "1"]
+    proc = _run_until_part(args, tmpdir if to_stdout else out_dir, env)
+    assert proc.poll() is None, proc.communicate()  # still working, its temporary file made
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    lines = stderr.decode().strip().splitlines()
+    assert len(lines) == 1 and text in lines[0] and "no output" in lines[0], lines
+    assert os.listdir(out_dir) == [] and os.listdir(tmpdir) == []  # no .part anywhere
+    assert stdout == b""
+
+
+# -- a closed stdout -----------------------------------------------------------------------
+
+@pytest.mark.parametrize("args", [
+    ["shade", "{dem}", "-o", "-"],
+    ["shade", "{dem}", "-o", "{d}/o.tif", "--json"],
+    ["plan", "{dem}"],
+], ids=["shade -o -", "shade --json", "plan"])
+def test_a_closed_stdout_is_one_line_and_exit_1(work, tmp_path, args):
+    d, dem = work
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    args = [a.format(dem=dem, d=d) for a in args]
+    proc = subprocess.run([sys.executable, "-m", "demshade.cli", *args], stderr=subprocess.PIPE,
+                          preexec_fn=lambda: os.close(1), env=dict(os.environ, TMPDIR=str(tmpdir)),
+                          timeout=120)
+    lines = proc.stderr.decode().strip().splitlines()
+    assert proc.returncode == 1 and len(lines) == 1 and "stdout" in lines[0], lines
+    assert sorted(os.listdir(d)) == ["dem.tif"] and os.listdir(tmpdir) == []
