@@ -78,7 +78,7 @@ CASES = [
                                  "COMPRESS=NOPE"], 1, "COMPRESS"),
     ("output directory missing", ["shade", "{dem}", "-o", "{outdir}/no/such/s.tif"], 1,
      "does not exist"),
-    ("output is a directory", ["shade", "{dem}", "-o", "{outdir}"], 2, "directory"),
+    ("output is a directory", ["shade", "{dem}", "-o", "{outdir}"], 1, "directory"),
     ("output in an unwritable place", ["shade", "{dem}", "-o", "/proc/demshade-test.tif"], 1,
      "/proc"),
     ("output is the input", ["shade", "{dem}", "-o", "{dem}", "--overwrite"], 1,
@@ -104,6 +104,23 @@ CASES = [
     ("animate: bad fps", ["animate", "{dem}", "-o", "{outdir}/frames", "--fps", "0"], 2, "fps"),
     ("plan: missing file", ["plan", "{outdir}/nope.tif"], 1, "no such file"),
     ("shade: --json with -o -", ["shade", "{dem}", "-o", "-", "--json"], 2, "stdout"),
+    # output problems found before any work are runtime errors (1) in every command
+    ("output named .png", ["shade", "{dem}", "-o", "{outdir}/s.png"], 1, ".tif"),
+    ("quicklook is the DEM", ["shade", "{dem}", "-o", "{out}", "--quicklook", "{dem}",
+                              "--overwrite"], 1, "is the input"),
+    ("quicklook .xyz", ["shade", "{dem}", "-o", "{out}", "--quicklook", "{outdir}/q.xyz"], 1,
+     ".xyz"),
+    ("COG BLOCKSIZE=7", ["shade", "{dem}", "-o", "{out}", "--cog", "--co", "BLOCKSIZE=7"], 1,
+     "BLOCKSIZE"),
+    ("JPEG on float32", ["shade", "{dem}", "-o", "{out}", "--co", "COMPRESS=JPEG"], 1, "JPEG"),
+    ("hillshade: output is a directory", ["hillshade", "{dem}", "-o", "{outdir}"], 1,
+     "directory"),
+    ("composite: output is the imagery", ["composite", "{dem}", "{dem}", "-o", "{dem}",
+                                          "--overwrite"], 1, "is the input"),
+    ("animate: --gif is the DEM", ["animate", "{dem}", "-o", "{outdir}/frames", "--frames", "2",
+                                   "--gif", "{dem}", "--overwrite"], 1, "is the input"),
+    ("animate: frames folder is a file", ["animate", "{dem}", "-o", "{dem}", "--frames", "2"], 1,
+     "not a directory"),
 ]
 
 

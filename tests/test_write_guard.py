@@ -431,3 +431,18 @@ def test_a_closed_stdout_is_one_line_and_exit_1(work, tmp_path, args):
     lines = proc.stderr.decode().strip().splitlines()
     assert proc.returncode == 1 and len(lines) == 1 and "stdout" in lines[0], lines
     assert sorted(os.listdir(d)) == ["dem.tif"] and os.listdir(tmpdir) == []
+
+
+def test_a_file_redirected_to_stdin_is_an_input(work):
+    d, dem = work
+    fd = os.open(dem, os.O_RDONLY)
+    saved = os.dup(0)
+    try:
+        os.dup2(fd, 0)  # demshade shade - ... < dem.tif
+        with pytest.raises(OutputError, match="is the input"):
+            writing.guard_outputs([(dem, "geotiff")], ["-"], overwrite=True)
+    finally:
+        os.dup2(saved, 0)
+        os.close(saved)
+        os.close(fd)
+    writing.guard_outputs([(str(d / "o.tif"), "geotiff")], ["-"], overwrite=True)

@@ -12,7 +12,7 @@ from .options import (FiniteFloat, analytic_opt, band_opt, composite_opts, creat
 
 @click.command(cls=Command, short_help="Frames of a rotating sun or the sun's path; GIF/WebP/APNG/MP4.")
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
-@click.option("-o", "--output", "frames_dir", required=True, type=click.Path(file_okay=False),
+@click.option("-o", "--output", "frames_dir", required=True, type=click.Path(),
               help="Folder for the frame GeoTIFFs (frame_0001.tif, ...); created if missing.")
 @click.option("--frames", default=None, type=click.IntRange(1),
               help="Frames in a full rotation of the azimuth (default 144).")
@@ -34,13 +34,13 @@ from .options import (FiniteFloat, analytic_opt, band_opt, composite_opts, creat
 @click.option("--tz", default=None, metavar="OFFSET|ZONE",
               help="With --date: time zone of --from/--to, -05:00 or America/Denver "
                    "(default UTC).")
-@click.option("--gif", type=click.Path(dir_okay=False), default=None,
+@click.option("--gif", type=click.Path(), default=None,
               help="Also assemble an animated GIF.")
-@click.option("--webp", type=click.Path(dir_okay=False), default=None,
+@click.option("--webp", type=click.Path(), default=None,
               help="Also assemble an animated WebP.")
-@click.option("--apng", type=click.Path(dir_okay=False), default=None,
+@click.option("--apng", type=click.Path(), default=None,
               help="Also assemble an animated PNG.")
-@click.option("--mp4", type=click.Path(dir_okay=False), default=None,
+@click.option("--mp4", type=click.Path(), default=None,
               help="Also assemble an MP4 (needs the extra demshade[video]).")
 @click.option("--fps", default=12.0, show_default=True, type=FiniteFloat(min=0.1),
               help="Frames per second of the animation.")
@@ -117,6 +117,7 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
         creation = parse_creation_options(creation_options)
         movies = [(p, kind) for p, kind in ((gif, "gif"), (webp, "webp"), (apng, "apng"),
                                             (mp4, "mp4")) if p]
+        guard_outputs(movies, [dem, over], overwrite=resume or overwrite)  # exit 1
         for path, kind in movies:
             anim.animation_kind(path, kind)  # the extension and MP4's extra, before any frame
         if over:

@@ -9,7 +9,7 @@ from .options import composite_opts, creation_opt, overwrite_opt, quiet_opt, ver
 @click.command(cls=Command, short_help="Multiply a shadow map onto imagery.")
 @click.argument("shadow", type=click.Path(dir_okay=True, allow_dash=True))
 @click.argument("imagery", type=click.Path(dir_okay=True, allow_dash=True))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", required=True, type=click.Path(),
               help="Output: GeoTIFF (.tif), or an 8-bit .png/.jpg/.webp image.")
 @composite_opts
 @creation_opt

@@ -36,7 +36,7 @@ FINITE = FiniteFloat()
 overwrite_opt = click.option("--overwrite", is_flag=True,
                              help="Replace the output file if it exists.")
 output_opt = click.option("-o", "--output", "output", required=True,
-                          type=click.Path(dir_okay=False), help="Output GeoTIFF path.")
+                          type=click.Path(), help="Output GeoTIFF path.")
 creation_opt = click.option("--co", "--profile", "creation_options", multiple=True,
                             metavar="NAME=VALUE",
                             help="GDAL creation option, repeatable (e.g. --co COMPRESS=LZW).")
@@ -182,7 +182,7 @@ curvature_opt = click.option("--curvature/--no-curvature", default=None,
 tile_size_opt = click.option("--tile-size", type=click.IntRange(16), default=512,
                              show_default=True, help="Tile edge, cells (each tile is padded by "
                                                      "the halo its shadows need).")
-quicklook_opt = click.option("--quicklook", type=click.Path(dir_okay=False), default=None,
+quicklook_opt = click.option("--quicklook", type=click.Path(), default=None,
                              help="Also write a grey preview image (.png, .jpg, .webp; at most "
                                   "2048 px).")
 

@@ -15,7 +15,7 @@ from .options import (FINITE, FiniteFloat, analytic_opt, band_opt, check_stdout,
 
 @click.command(cls=Command, short_help="Cast soft shadows over a DEM.")
 @click.argument("dem", type=click.Path(dir_okay=True, allow_dash=True))
-@click.option("-o", "--output", "output", default=None, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", "output", default=None, type=click.Path(),
               help="Output GeoTIFF path (- = stdout). Required unless --dry-run.")
 @click.option("-a", "--azimuth", default=315.0, show_default=True, type=FINITE,
               help="Sun azimuth, degrees clockwise from north (315 = NW light).")
