@@ -126,9 +126,11 @@ def parse_tz(text: str | None) -> dt.tzinfo:
 
 
 def sun_path(dem_path: str, date: str, start: str, stop: str, every: str, tz=None, *,
-             band=None, sun_diameter=0.533) -> list[Frame]:
+             band=None, sun_diameter=0.533, on_count=None) -> list[Frame]:
     """Frames along the sun's path over the DEM's centre on ``date`` (``YYYY-MM-DD``),
-    from ``start`` to ``stop`` (``HH:MM`` local to ``tz``, default UTC) every ``every``."""
+    from ``start`` to ``stop`` (``HH:MM`` local to ``tz``, default UTC) every ``every``.
+    ``on_count(n)`` is called with the number of frames before the sun is placed for
+    each (several ms a frame): a check that may refuse them first."""
     zone = parse_tz(tz)
     try:
         day = dt.date.fromisoformat(str(date))
@@ -149,6 +151,8 @@ def sun_path(dem_path: str, date: str, start: str, stop: str, every: str, tz=Non
         t += step
         if len(times) > MAX_FRAMES:
             raise InputError(f"more than {MAX_FRAMES} frames; use a longer --every")
+    if on_count is not None:
+        on_count(len(times))
     frames = []
     with rio_io.open_dem(dem_path, band) as dem:
         for t in times:
@@ -303,8 +307,8 @@ def frame_image(path: str, size: int | None = None, stretch=None):
             img = Image.fromarray(writing.grey(rio_io.read_intensity(path)), mode="L")
         else:
             bands = colour_bands(ds.colorinterp)
-            img = to_image(ds.read([b + 1 for b in bands]), ds.dataset_mask() > 0, ds.dtypes[0],
-                           stretch)
+            img = to_image(rio_io.as_north_up(ds, ds.read([b + 1 for b in bands])),
+                           rio_io.as_north_up(ds, ds.dataset_mask()) > 0, ds.dtypes[0], stretch)
     if size and max(img.size) > size:
         k = size / max(img.size)
         img = img.resize((max(1, round(img.size[0] * k)), max(1, round(img.size[1] * k))),

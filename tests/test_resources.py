@@ -153,6 +153,13 @@ def test_animation_frames_are_planned_before_any_frame(tmp_path, runner, monkeyp
     res = runner.invoke(cli, ["animate", dem, "-o", str(tmp_path / "f"), "--azimuths",
                               "0:359:0.01", "--mp4", str(tmp_path / "a.mp4")])
     assert res.exit_code == 2 and "frames" in res.output, res.output
+    # a day's sun path every second: refused before the sun is placed 57601 times
+    monkeypatch.setattr(anim, "sun_at", never)
+    t0 = time.perf_counter()
+    res = runner.invoke(cli, ["animate", dem, "-o", str(tmp_path / "f"), "--date", "2026-06-21",
+                              "--every", "1s", "--webp", str(tmp_path / "a.webp")])
+    assert time.perf_counter() - t0 < 10
+    assert res.exit_code == 2 and "57601 frames" in res.output, res.output
     res = runner.invoke(cli, ["animate", dem, "-o", str(tmp_path / "f"), "--frames",
                               "1000000000"])
     assert res.exit_code == 2 and "100000" in res.output, res.output

@@ -124,16 +124,19 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
             from ..io import open_raster
             with open_raster(over, "imagery"):
                 pass
+        def check_memory(n):
+            # every frame image is held while an animation is assembled: refuse before any
+            anim.check_animation_memory(over or dem, n, size, [k for _, k in movies],
+                                        memory_limit=memory_limit)
+
         if date:
             spec = anim.sun_path(dem, date, start, stop, every, tz, band=band,
-                                 sun_diameter=sun_diameter)
+                                 sun_diameter=sun_diameter, on_count=check_memory)
         elif azimuths:
             spec = anim.azimuth_range(azimuths, altitudes if altitudes else altitude)
         else:
             spec = anim.rotation(frames or 144, altitude)
-        # every frame image is held while an animation is assembled: refuse before any frame
-        anim.check_animation_memory(over or dem, len(spec), size, [k for _, k in movies],
-                                    memory_limit=memory_limit)
+        check_memory(len(spec))
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
     # the one write guard over every file this run writes, before any work (exit 1):
