@@ -76,10 +76,27 @@ COMMANDS = {
 }
 
 
-@pytest.mark.parametrize("dem", [PROJECTED, GEOGRAPHIC], ids=["projected", "geographic"])
+@pytest.fixture(scope="module")
+def geographic_crop(tmp_path_factory):
+    """A 150 x 180 window of the geographic sample (the sky view of the whole is slow)."""
+    from rasterio.windows import Window
+
+    path = tmp_path_factory.mktemp("crop") / "jacksboro_crop.tif"
+    with rasterio.open(GEOGRAPHIC) as ds:
+        w = Window(120, 90, 180, 150)
+        prof = dict(ds.profile, width=180, height=150, transform=ds.window_transform(w),
+                    blockxsize=16, blockysize=16, tiled=True)
+        data = ds.read(window=w)
+    with rasterio.open(path, "w", **prof) as out:
+        out.write(data)
+    return str(path)
+
+
+@pytest.mark.parametrize("dem", ["projected", "geographic"])
 @pytest.mark.parametrize("command", list(COMMANDS))
-def test_flipped_copies_shade_the_same_ground(tmp_path, runner, dem, command):
+def test_flipped_copies_shade_the_same_ground(tmp_path, runner, dem, command, geographic_crop):
     args = COMMANDS[command]
+    dem = PROJECTED if dem == "projected" else geographic_crop
     run(runner, args[0], dem, "-o", tmp_path / "north.tif", *args[1:], "-q")
     want, *_ = read(tmp_path / "north.tif")
     assert np.isfinite(want).any() and np.unique(want[np.isfinite(want)]).size > 2
@@ -109,33 +126,35 @@ def test_the_comparison_can_fail(tmp_path, runner):
     assert not np.array_equal(wrong, read(tmp_path / "n.tif")[0], equal_nan=True)
 
 
-def test_time_plan_rio_and_api_on_a_south_up_copy(tmp_path, runner):
+def test_time_plan_rio_and_api_on_a_south_up_copy(tmp_path, runner, geographic_crop):
     from rasterio.rio.main import main_group
 
-    south = flipped_copy(GEOGRAPHIC, tmp_path / "s.tif", True, True)
+    geo = geographic_crop
+
+    south = flipped_copy(geo, tmp_path / "s.tif", True, True)
     when = "2026-06-21T07:30:00-05:00"
-    run(runner, "shade", GEOGRAPHIC, "-o", tmp_path / "tn.tif", "--time", when, "-q")
+    run(runner, "shade", geo, "-o", tmp_path / "tn.tif", "--time", when, "-q")
     run(runner, "shade", south, "-o", tmp_path / "ts.tif", "--time", when, "-q")
     np.testing.assert_array_equal(flip(read(tmp_path / "ts.tif")[0], True, True),
                                   read(tmp_path / "tn.tif")[0])
     # plan: the same plan (tiles, halo per side, reach, cell sizes)
     plans = [json.loads(run(runner, "plan", p, "-e", "5", "--tile-size", "64", "--json").stdout)
-             for p in (GEOGRAPHIC, south)]
+             for p in (geo, south)]
     for key in ("options", "shape", "cells", "tiles", "halo", "reach_m", "notes",
                 "estimated_memory_mb"):
         assert plans[0][key] == plans[1][key], key
     assert plans[0]["halo"]["top"] > 0 and plans[0]["halo"]["left"] > 0
     # rio shade
     run(runner, "shade", south, "-o", tmp_path / "r.tif", "-e", "10", group=main_group)
-    run(runner, "shade", GEOGRAPHIC, "-o", tmp_path / "rn.tif", "-e", "10", "-q")
+    run(runner, "shade", geo, "-o", tmp_path / "rn.tif", "-e", "10", "-q")
     np.testing.assert_array_equal(flip(read(tmp_path / "r.tif")[0], True, True),
                                   read(tmp_path / "rn.tif")[0])
     # the file API: one output per light
     outs = [str(tmp_path / "l1.tif"), str(tmp_path / "l2.tif")]
     demshade.shade_file(south, outs, lights=[(315, 10), (45, 12)])
-    ref = demshade.shade_file(GEOGRAPHIC, [str(tmp_path / "m1.tif"), str(tmp_path / "m2.tif")],
+    ref = demshade.shade_file(geo, [str(tmp_path / "m1.tif"), str(tmp_path / "m2.tif")],
                               lights=[(315, 10), (45, 12)])
-    assert ref.shape == (344, 403)
+    assert ref.shape == (150, 180)
     for k, o in enumerate(outs):
         np.testing.assert_array_equal(flip(read(o)[0], True, True),
                                       read(tmp_path / f"m{k + 1}.tif")[0])
