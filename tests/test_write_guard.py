@@ -277,8 +277,10 @@ def test_a_gdal_error_while_writing_publishes_nothing(work):
 
 def test_blocks_gdal_threads_failed_to_compress_are_found(tmp_path):
     """GDAL's compression threads report a failure only on stderr; the block is missing."""
+    from rasterio.transform import from_origin
     prof = dict(driver="GTiff", width=64, height=64, count=1, dtype="float32", tiled="YES",
-                blockxsize=32, blockysize=32, compress="DEFLATE")
+                blockxsize=32, blockysize=32, compress="DEFLATE", crs="EPSG:32612",
+                transform=from_origin(500000, 5000000, 30, 30))
     good = str(tmp_path / "good.tif")
     with rasterio.open(good, "w", **prof) as ds:
         ds.write(np.ones((1, 64, 64), "float32"))
