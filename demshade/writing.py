@@ -328,6 +328,7 @@ def _interrupted():
 TEMP_MARK = ".demshade-"
 _HOST = re.sub(r"[^A-Za-z0-9]", "", socket.gethostname())[:24] or "host"
 _LIVE: set = set()  # temporary files of this process not yet published or removed
+published: list = []  # every file this process published, in order (``-`` for stdout)
 
 
 def _temp_name(dst: str) -> tuple[str, str]:
@@ -428,6 +429,7 @@ def publish(tmp: str, dst: str, overwrite: bool = True):
                               "writing it?); it was left as it is; use --overwrite to "
                               "replace it") from None
     _LIVE.discard(tmp)
+    published.append(dst)
 
 
 _UMASK = []
@@ -730,6 +732,7 @@ def to_stdout(tmp: str):
             with open(tmp, "rb") as fh:
                 shutil.copyfileobj(fh, sys.stdout.buffer, 1 << 20)
             sys.stdout.buffer.flush()
+            published.append("-")
         except OSError as e:
             mute_stdout()
             raise OutputError(f"-: cannot write the output to stdout ({e.strerror or e}); "

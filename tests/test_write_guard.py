@@ -448,3 +448,24 @@ def test_a_file_redirected_to_stdin_is_an_input(work):
         os.close(saved)
         os.close(fd)
     writing.guard_outputs([(str(d / "o.tif"), "geotiff")], ["-"], overwrite=True)
+
+
+def test_an_interrupted_animation_says_which_frames_it_kept(runner, work, monkeypatch):
+    d, dem = work
+    real = writing.publish
+    calls = []
+
+    def publish(tmp, dst, overwrite=True):
+        calls.append(dst)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # Ctrl-C (or a signal) as the second frame is published
+        return real(tmp, dst, overwrite)
+
+    monkeypatch.setattr(writing, "publish", publish)
+    r = runner.invoke(cli, ["animate", dem, "-o", str(d / "f"), "--frames", "3", "-j", "1",
+                            "--gif", str(d / "a.gif")])
+    assert r.exit_code == 130, r.output
+    line = _one_line(r.output)
+    assert "interrupted" in line and "kept 1 finished file" in line and "frame_0001" in line
+    assert sorted(os.listdir(d / "f")) == ["frame_0001.tif"]  # no .part, no half frame
+    assert not (d / "a.gif").exists()

@@ -31,6 +31,7 @@ class Terminated(KeyboardInterrupt):
 
 
 _PENDING: list = []  # signals received and not yet turned into the end of the run
+_START: list = [0]  # how many files the process had published when this run began
 
 
 def _on_signal(signum, frame):
@@ -70,8 +71,9 @@ def _install_signals():
             prev = signal.getsignal(sig)
             if prev is signal.SIG_IGN:  # nohup: the user asked to ignore it
                 continue
-            if prev is not _on_signal:
+            if prev is not _on_signal:  # the outermost command of this run
                 _PENDING.clear()
+                _START[:] = [len(writing.published)]
             signal.signal(sig, _on_signal)
             old[sig] = prev
         except (ValueError, OSError):
@@ -98,15 +100,26 @@ def _restore_signals(old):
 
 
 def _ended(what: str, code: int, after: bool = False):
-    from ..writing import remove_live_temps
+    """One line and the exit code for a run ended by Ctrl-C or a signal. Temporary files
+    are gone; files finished before it (animation frames, a shadow map before its
+    quicklook) are complete and kept, and the line says so."""
+    from .. import writing
 
-    for name in SIGNALS:  # one line, one exit: later signals are ignored from here
-        with contextlib.suppress(ValueError, OSError, AttributeError):
-            signal.signal(getattr(signal, name), signal.SIG_IGN)
-    remove_live_temps()
+    if code != 130:  # one line, one exit: later signals are ignored from here
+        for name in SIGNALS:
+            with contextlib.suppress(ValueError, OSError, AttributeError):
+                signal.signal(getattr(signal, name), signal.SIG_IGN)
+    writing.remove_live_temps()
     _PENDING.clear()
-    click.echo(f"demshade: {what}; " + ("the run had already finished" if after
-                                        else "no output was written"), err=True)
+    kept = writing.published[_START[0]:]
+    if after:
+        said = "the run had already finished"
+    elif kept:
+        said = (f"kept {len(kept)} finished file{'s' if len(kept) > 1 else ''} "
+                f"({kept[0]}{', ...' if len(kept) > 1 else ''}); nothing partial was left")
+    else:
+        said = "no output was written"
+    click.echo(f"demshade: {what}; {said}", err=True)
     sys.exit(code)
 
 
