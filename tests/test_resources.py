@@ -47,6 +47,10 @@ def test_a_billion_rays_are_refused_at_once(tmp_path, runner, no_big_ray_tables)
     assert "--rays 1000000000" in error and "GB" in error and "ray tables" in error
     assert f"--memory-limit {DEFAULT_MEMORY_MB:g} MB" in error and "--analytic" in error
     assert listdir_clean(tmp_path) == []
+    res = runner.invoke(cli, ["animate", str(SAMPLE / "rmnp_dem.tif"), "-o", str(tmp_path / "f"),
+                              "--frames", "2", "--rays", "1000000000"])
+    assert res.exit_code == 2 and "--rays 1000000000" in res.output, res.output
+    assert listdir_clean(tmp_path) == []
     # the API refuses it the same way, before any table is built
     with pytest.raises(InputError, match="--rays"):
         demshade.shade(np.zeros((4, 4)), rays=10 ** 9)

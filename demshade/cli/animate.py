@@ -115,6 +115,10 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
         if analytic and method == "reference":
             raise InputError("--analytic needs --method march, exact or sweep")
         creation = parse_creation_options(creation_options)
+        from ..options import resolve_options
+        resolve_options(sun_diameter=sun_diameter, rays=None if analytic else rays,
+                        quality=quality, method=method, lambert=lambert, zscale=zscale,
+                        curvature=curvature, workers=workers, memory_limit=memory_limit)
         movies = [(p, kind) for p, kind in ((gif, "gif"), (webp, "webp"), (apng, "apng"),
                                             (mp4, "mp4")) if p]
         guard_outputs(movies, [dem, over], overwrite=resume or overwrite)  # exit 1
