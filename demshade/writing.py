@@ -124,8 +124,6 @@ def output_profile(grid: Grid, dtype: str, nodata, creation: dict | None = None)
     return prof
 
 
-
-
 # -- the write guard -------------------------------------------------------------------
 
 #: what each kind of output may be called: extensions, whether ``-`` (stdout) may stand
@@ -170,7 +168,8 @@ def guard_outputs(outputs, inputs=(), overwrite: bool = False):
     seen: dict = {}
     stdout = None
     for item in outputs:
-        path, kind = (item, "geotiff") if isinstance(item, str) or item is None else item
+        path, kind = (item, "geotiff") if item is None or isinstance(item, (str, os.PathLike)) \
+            else item
         if path is None:
             continue
         exts, dash_ok, hint = KINDS[kind]
@@ -265,7 +264,10 @@ def input_identities(inputs) -> dict:
                 if stat.S_ISREG(st.st_mode):
                     ids.setdefault((st.st_dev, st.st_ino), "stdin")
             continue
-        add(local_file(src), src)
+        local = local_file(src)
+        if local is None:  # a network or in-memory dataset: nothing here to overwrite
+            continue
+        add(local, src)
         for f in _dataset_files(src):
             add(local_file(f), src)
     return ids
