@@ -249,13 +249,12 @@ def test_an_extension_that_does_not_name_the_output_is_refused_first(runner, wor
 def test_creation_options_gdal_cannot_write_fail_before_work(runner, work, args, text,
                                                             monkeypatch):
     d, dem = work
-    from demshade import shader
+    from demshade import api
     calls = []
-    real = shader.ShadowModel.shade_tile
-    monkeypatch.setattr(shader.ShadowModel, "shade_tile",
-                        lambda self, *a, **k: calls.append(1) or real(self, *a, **k))
+    real = api.plan_sized
+    monkeypatch.setattr(api, "plan_sized", lambda *a, **k: calls.append(1) or real(*a, **k))
     _refused(runner, ["shade", dem, "-o", str(d / "o.tif"), *args], d, text)
-    assert not calls  # refused before any tile was shaded
+    assert not calls  # refused before the DEM was even read to plan the tiles
 
 
 def test_a_gdal_error_while_writing_publishes_nothing(work):
