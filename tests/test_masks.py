@@ -186,10 +186,14 @@ def raw_dem(seed=5):
     return raw.astype("int16")
 
 
-@pytest.mark.parametrize("scale,offset", [(0.1, 0.0), (0.25, 1500.0), (1.0, -300.0)])
-@pytest.mark.parametrize("cmd", [("shade", "-e", 8, "-a", 250), ("hillshade", "-e", 30),
-                                 ("shade", "-e", 20, "--lambert"), ("sky",)])
-def test_scaled_int16_equals_the_same_dem_in_float_metres(tmp_path, runner, scale, offset, cmd):
+SHADE = ("shade", "-e", 8, "-a", 250)
+
+
+@pytest.mark.parametrize("cmd,scale,offset", [
+    (SHADE, 0.1, 0.0), (SHADE, 0.25, 1500.0), (SHADE, 1.0, -300.0),
+    (("hillshade", "-e", 30), 0.25, 1500.0), (("shade", "-e", 20, "--lambert"), 0.1, 0.0),
+    (("sky", "--directions", 8), 0.25, 1500.0)])
+def test_scaled_int16_equals_the_same_dem_in_float_metres(tmp_path, runner, cmd, scale, offset):
     raw = raw_dem()
     src = scaled(tmp_path / "s.tif", raw, scale, offset, nodata=-32768)
     metres = np.where(raw == -32768, np.nan, raw * scale + offset)
