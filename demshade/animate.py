@@ -38,8 +38,6 @@ ANIMATION_FORMATS = {"gif": "GIF", "webp": "WEBP", "apng": "PNG"}
 MAX_FRAMES = 100000
 #: Most frames shaded in one pass over the data (frames of one azimuth share it).
 LIGHTS_PER_PASS = 32
-#: Least share of the memory budget (MB over the base) that a pass run beside others gets.
-PASS_MB = 64.0
 
 
 @dataclass(frozen=True)
@@ -244,11 +242,11 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
     jobs = [ks[i:i + LIGHTS_PER_PASS] for ks in groups.values()
             for i in range(0, len(ks), LIGHTS_PER_PASS)]
     workers = workers or default_workers()
-    # passes run at once share --memory-limit: each plans within its share
-    budget = shade_kwargs.get("memory_limit") or DEFAULT_MEMORY_MB
-    parallel = max(1, min(workers, len(jobs), int((budget - BASE_MB) // PASS_MB)))
+    # passes run at once share --memory-limit: as many threads as the costliest pass's
+    # tiles fit in it (each pass plans its own tiles within the whole limit)
+    workers = min(workers, _threads_within(dem, band, frames, jobs, shade_kwargs))
+    parallel = max(1, min(workers, len(jobs)))
     inner = max(1, workers // parallel)
-    shade_kwargs = {**shade_kwargs, "memory_limit": BASE_MB + (budget - BASE_MB) / parallel}
 
     def run(ks):
         lights = [(frames[k].azimuth, frames[k].altitude) for k in ks]
@@ -292,6 +290,27 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
                     f.cancel()
                 raise
     return {"frames": paths, "skipped": len(frames) - len(todo), "passes": len(jobs)}
+
+
+def _threads_within(dem, band, frames, jobs, shade_kwargs) -> int:
+    """How many tiles may be shaded at once, over all passes, within ``--memory-limit``.
+
+    One pass is planned (no shading) for the worst case of these frames: the lowest sun
+    that lights anything, from a diagonal azimuth (halos on two sides), with as many
+    lights as the largest pass, on one worker: what one tile in flight costs.
+    """
+    budget = shade_kwargs.get("memory_limit") or DEFAULT_MEMORY_MB
+    d = shade_kwargs.get("sun_diameter", 0.533)
+    lit = [f.altitude for ks in jobs for f in (frames[k] for k in ks)
+           if f.altitude + 0.5 * d > 0]
+    if not jobs or not lit:
+        return 1 << 30  # nothing lit: no halos, no plan to bound
+    low = max(min(lit), -90.0)
+    worst = max(len(ks) for ks in jobs)
+    one = shade_file(dem, None, dry_run=True, band=band, workers=1,
+                     lights=[(45.0, low)] * worst, **shade_kwargs)
+    per = max(1.0, one.memory_mb - BASE_MB)
+    return max(1, int((budget - BASE_MB) // per))
 
 
 # -- assembling an animation ---------------------------------------------------------

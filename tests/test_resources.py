@@ -199,3 +199,36 @@ def test_frames_of_one_azimuth_are_shaded_in_bounded_passes(tmp_path):
             assert np.array_equal(a.read(1), b.read(1), equal_nan=True)
     with rasterio.open(r["frames"][0]) as a:
         assert a.read(1).min() < 1.0  # the low sun casts shadows: a real comparison
+
+
+def test_parallel_passes_share_the_memory_limit(tmp_path, monkeypatch):
+    """Passes run side by side: together they keep their tiles within --memory-limit."""
+    import threading
+
+    z = rough_terrain(500, 500, seed=6, relief=900.0).astype("float32")
+    dem = write_tif(tmp_path / "dem.tif", z)
+    spec = anim.rotation(4, 3.0)
+    one = demshade.shade_file(dem, None, dry_run=True, workers=1, lights=[(45.0, 3.0)], rays=4)
+    per = one.memory_mb - BASE_MB
+    limit = BASE_MB + 2.5 * per  # room for two tiles in flight, not four
+    assert limit >= BASE_MB + 16
+    real, lock, state = anim.shade_file, threading.Lock(), {"now": 0, "most": 0}
+
+    def counting(*a, **k):
+        if k.get("dry_run"):
+            return real(*a, **k)
+        with lock:
+            state["now"] += k["workers"]
+            state["most"] = max(state["most"], state["now"])
+        try:
+            return real(*a, **k)
+        finally:
+            with lock:
+                state["now"] -= k["workers"]
+
+    monkeypatch.setattr(anim, "shade_file", counting)
+    anim.animate(dem, str(tmp_path / "f"), spec, workers=4, rays=4, memory_limit=limit)
+    assert 1 <= state["most"] <= 2
+    state["most"] = 0
+    anim.animate(dem, str(tmp_path / "g"), spec, workers=4, rays=4)  # the default 1200 MB
+    assert state["most"] > 2
