@@ -18,12 +18,13 @@ import click
 from ..errors import DemshadeError, DemshadeWarning, InputError, OutputError
 
 #: the signals that end a run cleanly, and what the one line says
-SIGNALS = {"SIGTERM": "terminated", "SIGHUP": "hung up"}
+SIGNALS = {"SIGTERM": "terminated", "SIGHUP": "hung up", "SIGINT": "interrupted"}
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised in the main thread so that every writer cleans up as on
-    Ctrl-C (the tile pool stops on it too: it is a KeyboardInterrupt)."""
+    """SIGTERM, SIGHUP or SIGINT (Ctrl-C), raised in the main thread so that every writer
+    cleans up (the tile pool stops on it too: it is a KeyboardInterrupt); the signal is
+    also kept pending, so worker threads stop at their next write."""
 
     def __init__(self, signum: int):
         super().__init__(signum)
@@ -56,7 +57,7 @@ def _unraisable(hook):
 
 
 def _install_signals():
-    """Turn SIGTERM and SIGHUP into :class:`Terminated` (CLI only, main thread only);
+    """Turn SIGTERM, SIGHUP and SIGINT into :class:`Terminated` (CLI only, main thread only);
     returns what to restore."""
     from .. import writing
 
@@ -105,10 +106,9 @@ def _ended(what: str, code: int, after: bool = False):
     quicklook) are complete and kept, and the line says so."""
     from .. import writing
 
-    if code != 130:  # one line, one exit: later signals are ignored from here
-        for name in SIGNALS:
-            with contextlib.suppress(ValueError, OSError, AttributeError):
-                signal.signal(getattr(signal, name), signal.SIG_IGN)
+    for name in SIGNALS:  # one line, one exit: later signals are ignored from here
+        with contextlib.suppress(ValueError, OSError, AttributeError):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
     writing.remove_live_temps()
     _PENDING.clear()
     kept = writing.published[_START[0]:]
