@@ -289,7 +289,7 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
     :class:`DemshadeWarning` when it is not the metre, an :class:`InputError` for a
     band unit that is not a known length). The output
     has the input's CRS, transform, size and nodata (see
-    :func:`demshade.io.output_nodata`); ``dtype="uint8"`` writes 0..254 with
+    :func:`demshade.writing.output_nodata`); ``dtype="uint8"`` writes 0..254 with
     255 = nodata. ``on_plan(report)`` is called once the tiles are planned.
     ``when`` (an aware datetime or ISO 8601 text) places the sun from the
     date, time and the DEM's centre instead of ``azimuth``/``altitude``
@@ -421,7 +421,7 @@ def tiles_to_file(dem, dst, tiles, compute, *, dtype, nodata, creation_options, 
 
     The output has ``dem``'s grid; ``compute`` returns float32 with NaN for
     nodata, which ``encode`` (or, by default, the float ``nodata`` value)
-    turns into what is written. Written atomically (see :class:`io.AtomicRaster`).
+    turns into what is written. Written atomically (see :class:`demshade.writing.AtomicRaster`).
     """
     tiles_to_files(dem, [dst], tiles, lambda z, t: [compute(z, t)], dtype=dtype, nodata=nodata,
                    creation_options=creation_options, zscale=zscale, workers=workers,
