@@ -232,3 +232,11 @@ def test_parallel_passes_share_the_memory_limit(tmp_path, monkeypatch):
     state["most"] = 0
     anim.animate(dem, str(tmp_path / "g"), spec, workers=4, rays=4)  # the default 1200 MB
     assert state["most"] > 2
+
+
+def test_too_many_lights_for_the_limit_name_the_lights():
+    z = rough_terrain(600, 600, seed=7)
+    lights = [(135.0, 10.0 + 0.01 * k) for k in range(3000)]  # one azimuth, 3000 intensities
+    opts = api.resolve_options(lights=lights, memory_limit=300, workers=1)
+    with pytest.raises(InputError, match="3000 lights need about .* over --memory-limit 300"):
+        api.shade_array(z, (30.0, 30.0), opts)
