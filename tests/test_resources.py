@@ -96,7 +96,7 @@ def test_sky_directions_are_planned(tmp_path, runner):
     with pytest.raises(InputError, match="--directions 100000"):
         sky_view(np.zeros((500, 500)), directions=100_000)
     assert time.perf_counter() - t0 < 5
-    dem = write_tif(tmp_path / "dem.tif", rough_terrain(300, 300, seed=2).astype("float32"))
+    dem = write_tif(tmp_path / "dem.tif", rough_terrain(300, 40, seed=2).astype("float32"))
     # 360 directions' tables over 300 rows exceed a 236 MB budget; 16 fit in it
     res = runner.invoke(cli, ["sky", dem, "-o", str(tmp_path / "a.tif"), "--directions", "360",
                               "--memory-limit", "236"])
@@ -235,8 +235,8 @@ def test_parallel_passes_share_the_memory_limit(tmp_path, monkeypatch):
 
 
 def test_too_many_lights_for_the_limit_name_the_lights():
-    z = rough_terrain(600, 600, seed=7)
-    lights = [(135.0, 10.0 + 0.01 * k) for k in range(3000)]  # one azimuth, 3000 intensities
-    opts = api.resolve_options(lights=lights, memory_limit=300, workers=1)
-    with pytest.raises(InputError, match="3000 lights need about .* over --memory-limit 300"):
+    z = rough_terrain(300, 300, seed=7)
+    lights = [(135.0, 10.0 + 0.01 * k) for k in range(600)]  # one azimuth, 600 intensities
+    opts = api.resolve_options(lights=lights, memory_limit=236, workers=1, tile_size=64)
+    with pytest.raises(InputError, match="600 lights need about .* over --memory-limit 236"):
         api.shade_array(z, (30.0, 30.0), opts)
