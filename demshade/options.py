@@ -168,8 +168,10 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if rays is not None:
         need = ray_table_mb(int(rays), len(lights), int(workers))
         if BASE_MB + need > memory_mb:
-            raise InputError(f"--rays {rays} needs about {human_mb(need)} for its ray tables, over "
-                             f"--memory-limit {memory_mb:g} MB; use fewer --rays or --analytic")
+            many = f" with {len(lights)} lights" if len(lights) > 1 else ""
+            raise InputError(f"--rays {rays}{many} needs about {human_mb(need)} for its ray "
+                             f"tables, over --memory-limit {memory_mb:g} MB; use fewer --rays "
+                             "or --analytic")
         if rays > MAX_RAYS:
             raise InputError(f"--rays {rays} is more than {MAX_RAYS}: levels of 1/{MAX_RAYS} are "
                              "finer than any output shows; use --analytic for the exact disc "
