@@ -11,7 +11,7 @@ from .errors import InputError
 from .grid import CellSizes
 from .options import (BASE_MB, EARTH_RADIUS, PLANNED_MODELS, REFRACTION_K, Options, human_mb,
                       ray_table_mb)
-from .shader import ShadowModel
+from .shader import ShadowModel, sweep_refusal
 from .tiling import plan_tiles
 
 
@@ -65,7 +65,10 @@ def make_plan(shape, cells: CellSizes, opts: Options, zmax: float, minima):
     model = ShadowModel(opts.lights, cells.dx, cells.dy, shape[1], zmax, method=opts.method,
                         rays=opts.rays, step=opts.step, maxsearch=opts.maxsearch,
                         near=opts.near, passes=opts.passes, lambert=opts.lambert,
-                        horizon_floor=opts.horizon_floor)
+                        horizon_floor=opts.horizon_floor,
+                        # the sky view's horizons: its sweep hands azimuths outside the
+                        # sweep's proven range to the exact trace
+                        sweep_fallback=opts.horizon_floor is not None)
     reach = _reach(zmax, minima, model.tan_low)
     model.curv, note = curvature_coefficient(opts, cells, shape, reach)
     tiles = plan_tiles(shape, opts.tile_size, minima, zmax, model.tan_low, model.azimuths,
@@ -134,11 +137,29 @@ def plan_sized(shape, cells, opts, stats):
 
     first = opts.method
     size, (model, tiles, reach, note) = sized(first)
+    outside = model.sweep_outside
+    if outside:
+        # the sweep's proven range (see ShadowModel.sweep_outside): a preset runs the exact
+        # trace instead, the sky view hands those azimuths to it; a forced sweep is refused
+        az, stray = max(outside.items(), key=lambda kv: kv[1])
+        if opts.auto_method:
+            size, (model, tiles, reach, note) = sized("exact")
+            note += (f"; exact trace chosen: the sweep's lines cannot follow the paths on "
+                     f"this grid toward azimuth {az:g}")
+            first = "exact"
+        elif model.sweep_fallback:
+            note += (f"; exact trace toward azimuth{'s' if len(outside) > 1 else ''} "
+                     f"{', '.join(f'{a:g}' for a in sorted(outside))}: the sweep's lines "
+                     f"cannot follow the paths there on this grid")
+        else:
+            raise InputError(sweep_refusal(az, stray))
     if opts.auto_method and first in ("exact", "sweep"):
         other = "sweep" if first == "exact" else "exact"
         o_size, o_plan = sized(other)
+        if o_plan[0].sweep_outside:
+            o_plan = None  # outside the sweep's proven range: never chosen
         mine_s = estimate(model, tiles, opts)[1]
-        other_s = estimate(o_plan[0], o_plan[1], opts)[1]
+        other_s = estimate(o_plan[0], o_plan[1], opts)[1] if o_plan else math.inf
         if other_s < mine_s:
             size, (model, tiles, reach, note) = o_size, o_plan
             names = {"exact": "exact trace", "sweep": "sweep"}

@@ -44,7 +44,8 @@ from .kernels.local import hillshade as _hillshade, local_rays
 from .kernels.raymarch import (exact_horizon, exact_horizon_uniform, first_patch_under,
                                march_horizon, max_pyramid, raymarch_shade)
 from .kernels.sweep import sweep_horizon, sweep_lit
-from .paths import march_directions, plan_sweep
+from .paths import band_directions, march_directions, plan_sweep
+from .errors import InputError
 from .sun import Light
 from .tiling import Tile
 
@@ -56,6 +57,14 @@ _EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
 #: Widest column margin (each side) that the lit proof takes for paths that bend away from
 #: their sweep line (grids whose cell size changes with the row).
 MAX_WIDE = 4
+
+
+def sweep_refusal(az: float, stray: float) -> str:
+    """The message for a sweep asked for outside its proven range."""
+    far = "lines that skip rows" if math.isinf(stray) else f"up to {stray:.3g} cells"
+    return (f"the sweep cannot run toward azimuth {az:g} on this grid: its cell size changes "
+            f"with the row, and the paths there curve away from the sweep's straight lines "
+            f"({far}); use --method exact (the default) or --quality draft, which picks it")
 
 
 def _wide(W: float) -> int:
@@ -123,6 +132,9 @@ class ShadowModel:
     inner: int = 1
     lambert: bool = False
     horizon_floor: float | None = None
+    #: The sweep may hand azimuths outside its proven range (:attr:`sweep_outside`) to
+    #: the exact trace (the sky view's default); otherwise planning refuses them.
+    sweep_fallback: bool = False
 
     def __post_init__(self):
         # parameters are validated once, for users, by ``api.resolve_options``
@@ -159,7 +171,9 @@ class ShadowModel:
                 self._ceil[az] = max(self._ceil[az], self._top(k, az))
         if self.horizon_floor is not None or self.method == "local":
             self._ceil = {az: math.inf for az in self.azimuths}
+        # per row (the proofs' bounds, local rays) and per band (the paths themselves)
         self._dirs = {az: march_directions(self.dx_row, self.dy_row, az) for az in self.azimuths}
+        self._bands = {az: band_directions(self.dx_row, self.dy_row, az) for az in self.azimuths}
         self._uniform = bool(np.all(self.dx_row == self.dx_row[0])
                              and np.all(self.dy_row == self.dy_row[0]))
         self._sweeps = {}
@@ -176,6 +190,20 @@ class ShadowModel:
         if az != sun.azimuth or sun.top >= 90.0:
             return math.inf  # the part of the disc past the zenith: keep the whole horizon
         return math.tan(math.radians(sun.top))
+
+    @property
+    def sweep_outside(self) -> dict:
+        """For the sweep: ``{azimuth: stray}`` of the azimuths outside its proven range.
+
+        The sweep's guarantees need lines that follow the paths
+        (:attr:`demshade.paths.SweepGeometry.exact`): every azimuth on uniform grids
+        and north-south dominant ones on any grid; on grids whose cell size changes
+        with the row, east-west lines are straight while the paths curve away from
+        them by ``stray`` cells.
+        """
+        if self.method != "sweep":
+            return {}
+        return {az: g.stray for az, g in self._sweeps.items() if not g.exact}
 
     @property
     def uniform(self) -> bool:
@@ -201,22 +229,29 @@ class ShadowModel:
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])
         vr, vc, mg = (a[rr] for a in self._dirs[az])
+        band = tuple(a[rr] for a in self._bands[az])  # the paths' own directions
         out = np.empty((r1 - r0, c1 - c0))
         if self.method == "march":
-            march_horizon(z, vr, vc, mg, self.step, self.maxsearch, self.zmax, self.curv,
+            march_horizon(z, *band, self.step, self.maxsearch, self.zmax, self.curv,
                           self.tan_low,
                           r0, r1, c0, c1, out)
             return out
         if self.method == "exact":
             if self.bounded:
-                self._bounded(z, tile, az, vr, vc, mg, out, ceil, pyramid)
+                self._bounded(z, tile, az, vr, vc, mg, band, out, ceil, pyramid)
             else:
-                self._exact(z, vr, vc, mg, self.maxsearch, tile, out, ceil, pyramid)
+                self._exact(z, band, self.maxsearch, tile, out, ceil, pyramid)
             return out
         g = self._sweeps[az]
+        if not g.exact:
+            if not self.sweep_fallback:
+                raise InputError(sweep_refusal(az, g.stray))
+            # outside the sweep's range: the exact trace (the plain one on such grids)
+            self._exact(z, band, self.maxsearch, tile, out, ceil, pyramid)
+            return out
         # near field: exact over the first ``near`` rows (columns) toward the sun
         v = np.abs(vc if g.transpose else vr)
-        self._exact(z, vr, vc, mg, self.near / max(float(v.min()), 1e-12), tile, out, ceil)
+        self._exact(z, band, self.near / max(float(v.min()), 1e-12), tile, out, ceil)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
@@ -246,7 +281,7 @@ class ShadowModel:
                 pool.shutdown()
         return np.maximum(out, g.unorient(best)[r0:r1, c0:c1])
 
-    def _bounded(self, z, tile, az, vr, vc, mg, out, ceil, pyramid):
+    def _bounded(self, z, tile, az, vr, vc, mg, band, out, ceil, pyramid):
         """The exact horizon, traced only where the answer is not already certain.
 
         The nearest row toward the sun is traced exactly for every cell (most need
@@ -269,7 +304,7 @@ class ShadowModel:
         out[...] = self.tan_low
         out[np.isnan(z[r0:r1, c0:c1])] = np.nan
         if not easy.all():
-            self._exact(z, vr, vc, mg, min(self.maxsearch, 1.0 / v), tile, out, ceil, None,
+            self._exact(z, band, min(self.maxsearch, 1.0 / v), tile, out, ceil, None,
                         ~easy)
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
@@ -289,11 +324,11 @@ class ShadowModel:
             if need.mean() > SECOND_ROW:
                 second = need & proven(2)
                 if second.any():
-                    self._exact(z, vr, vc, mg, min(self.maxsearch, 2.0 / v), tile, out, ceil,
+                    self._exact(z, band, min(self.maxsearch, 2.0 / v), tile, out, ceil,
                                 None, second)
                     need &= ~second  # settled: a far field under the lowest ray
         if need.any():
-            self._exact(z, vr, vc, mg, self.maxsearch, tile, out, ceil, pyramid, need)
+            self._exact(z, band, self.maxsearch, tile, out, ceil, pyramid, need)
 
     def _lit_geometry(self, g, vr, vc, mg, orr):
         """``(D, wide)`` for :func:`sweep_lit` over a read window, or None.
@@ -334,13 +369,17 @@ class ShadowModel:
             return None
         return np.concatenate([[0.0], np.cumsum(np.minimum(per[1:], per[:-1]))]), _wide(W)
 
-    def _exact(self, z, vr, vc, mg, reach, tile, out, ceil, pyramid=None, need=None):
+    def _exact(self, z, band, reach, tile, out, ceil, pyramid=None, need=None):
         """Exact trace over the core into ``out`` (only where ``need``, when given).
+
+        ``band`` holds the read window's per-band directions ``(vr, vc, mg)``
+        (:func:`~demshade.paths.band_directions`).
 
         ``pyramid`` (a holder list, see :meth:`horizon`) enables block skipping: it
         pays on long paths only, so short near-field traces go without.
         """
         r0, r1, c0, c1 = tile.core_in_read
+        vr, vc, mg = band
         pyr = _NO_PYRAMID
         if pyramid is not None and self._uniform:
             if not pyramid:
@@ -457,9 +496,9 @@ class ShadowModel:
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])
         groups = self.groups[k]
-        vr = np.stack([self._dirs[g.azimuth][0][rr] for g in groups])
-        vc = np.stack([self._dirs[g.azimuth][1][rr] for g in groups])
-        mg = np.stack([self._dirs[g.azimuth][2][rr] for g in groups])
+        vr = np.stack([self._bands[g.azimuth][0][rr] for g in groups])
+        vc = np.stack([self._bands[g.azimuth][1][rr] for g in groups])
+        mg = np.stack([self._bands[g.azimuth][2][rr] for g in groups])
         ray_dir = np.concatenate([np.full(g.tan_alt.size, n, dtype=np.int64)
                                   for n, g in enumerate(groups)])
         ray_tan = np.concatenate([g.tan_alt for g in groups])

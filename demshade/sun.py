@@ -30,25 +30,35 @@ import numpy as np
 from .errors import InputError
 
 
+#: Angles within this many degrees of a multiple of 90 are that multiple (:func:`sincosd`).
+SNAP_DEG = 1e-9
+
+
 def sincosd(deg: float) -> tuple[float, float]:
     """Return ``(sin, cos)`` of an angle in degrees, exact at multiples of 45.
 
     The angle is reduced to an octant first, so that ``sincosd(90 - x)`` is
     ``cosd, sind`` of ``x`` bit for bit. This keeps results symmetric under
     90-degree rotations of the scene. Angles within 1e-9 degrees of a
-    multiple of 90 are snapped to it.
+    multiple of 90 are snapped to it, all four alike (``90 + 1e-9`` as
+    ``180 + 1e-9``, ``-1e-9`` as ``360 - 1e-9``): the tolerance also covers the
+    rounding of the input itself (a few ulps of ``deg``), so that a decimal
+    ``k * 90 + 1e-9`` snaps whichever ``k`` it is.
     """
-    d = math.fmod(deg, 360.0)
+    d = math.fmod(deg, 360.0)  # exact
     if d < 0:
         d += 360.0
+        if d >= 360.0:  # -tiny + 360 rounds to 360
+            d = 0.0
     q = int(d // 90.0)
-    r = d - 90.0 * q  # in [0, 90)
+    r = d - 90.0 * q  # in [0, 90), exact
     # within 1e-9 deg of a cardinal direction is that direction: a sideways drift of
     # 1e-11 cells per cell is no direction at all, but would make a path along the
     # raster's last row or column count as leaving it
-    if r < 1e-9:
+    tol = SNAP_DEG + 8.0 * math.ulp(max(abs(deg), 360.0))
+    if r <= tol:
         r = 0.0
-    elif 90.0 - r < 1e-9:
+    elif 90.0 - r <= tol:
         r = 0.0
         q = (q + 1) % 4
     if r > 45.0:

@@ -17,7 +17,7 @@ import demshade
 from demshade.kernels.intensity import count_lit_rays
 from demshade.kernels.raymarch import exact_horizon, exact_horizon_uniform, max_pyramid
 from demshade.kernels.sweep import sweep_lit
-from demshade.paths import march_directions, plan_sweep
+from demshade.paths import band_directions, march_directions, plan_sweep
 from demshade import shader
 from demshade.shader import ShadowModel
 from demshade.sun import Sun
@@ -116,7 +116,7 @@ def test_geographic_grids_trace_every_cell_and_stop_at_the_ceiling():
     dy = np.full(60, 30.0)
     got = demshade.shade(z, cellsize=(dx, dy), azimuth=240, altitude=6, rays=10,
                          method="exact", tile_size=32, curvature=False)
-    vr, vc, mg = march_directions(dx, dy, 240)
+    vr, vc, mg = band_directions(dx, dy, 240)  # the paths' own directions
     sun = Sun(240, 6)
     low = math.tan(math.radians(sun.lowest_lit_altitude(10)))
     h = np.empty(z.shape)
@@ -250,7 +250,7 @@ def test_first_patch_bound_holds(seed, az, alt, geographic):
     for i in range(rows):  # each row's first band: at least as long as this reach
         i2 = min(max(i + int(np.sign(vr[i])), 0), rows - 1)
         reach = 1.0 / max(v[i], v[i2])
-        exact_horizon(z, vr, vc, mg, reach, float(np.nanmax(z)), 0.0, -1e9, math.inf, EVERY, i,
-                      i + 1, 0, cols, h[i:i + 1])
+        exact_horizon(z, *band_directions(dx, dy, az), reach, float(np.nanmax(z)), 0.0, -1e9,
+                      math.inf, EVERY, i, i + 1, 0, cols, h[i:i + 1])
     assert not easy[np.isnan(z)].any()
     assert np.all(h[easy] <= t_low + 1e-12)

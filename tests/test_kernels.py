@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import demshade
+from demshade.errors import InputError
 from demshade.kernels.raymarch import exact_horizon, march_horizon
 from demshade.paths import march_directions
 
@@ -68,7 +69,14 @@ def test_sweep_within_one_ray_level_on_real_dems(name, alt):
         kw = dict(cellsize=cells, azimuth=az, altitude=alt, rays=10)
         ex = demshade.shade(z, method="exact", **kw)
         # the 4-pass sweep (``--method sweep``; draft may plan it for low suns)
-        d = demshade.shade(z, quality="default", method="sweep", **kw)
+        try:
+            d = demshade.shade(z, quality="default", method="sweep", **kw)
+        except InputError as e:
+            # outside the sweep's proven range (east-west lines on a geographic grid):
+            # refused when forced, and draft runs the exact trace instead
+            assert not cells.uniform and f"azimuth {az}" in str(e)
+            np.testing.assert_array_equal(demshade.shade(z, quality="draft", **kw), ex)
+            continue
         ok = ~np.isnan(ex)
         assert (np.abs(ex - d)[ok] <= 0.1 + 1e-6).mean() >= 0.999
 

@@ -1,8 +1,11 @@
 """Ray-march kernels over the bilinear surface (Numba, plain arrays).
 
 Both kernels walk the same path from each cell toward the sun: in steps of
-``step`` grid units along the unit grid direction ``(vr, vc)`` of the current
-row, accumulating ``mg * step`` ground metres per step. Offsets are kept
+``step`` grid units along the unit grid direction ``(vr, vc)`` of the row band
+the path is in (:func:`demshade.paths.band_directions`; the path model is
+described in :mod:`demshade.paths`), accumulating ``mg * step`` ground metres
+per step. The step that leaves the raster is cut where it leaves it, and the
+surface sampled there (a summit on the edge node is not stepped over). Offsets are kept
 relative to the starting cell, so the samples a cell sees do not depend on
 where its tile starts: tiled and untiled runs are bit-identical.
 
@@ -61,15 +64,19 @@ def _row_interp(a, r, fr):
 def path_step(vr, vc, mg, i, dr, step):
     """Grid and ground increments of one step from row offset ``dr`` of row ``i``.
 
-    The direction is interpolated between the rows around ``i + dr`` (it
-    changes with latitude on geographic grids); returns ``(ddr, ddc, ds)``.
+    ``vr, vc, mg`` are per-band directions (:func:`demshade.paths.band_directions`):
+    the path is straight inside each row band, with that band's direction (it
+    changes with latitude on geographic grids). The band is the one the path
+    is in, or enters from a row line: ``floor`` of the row moving toward larger
+    rows, ``ceil - 1`` moving toward smaller ones (all bands share the sign of
+    ``vr``). Returns ``(ddr, ddc, ds)``.
     """
-    fi = math.floor(dr)
-    r = i + int(fi)
+    if vr[i] < 0.0:
+        r = i + int(math.ceil(dr)) - 1
+    else:
+        r = i + int(math.floor(dr))
     if 0 <= r < vr.size:
-        f = dr - fi
-        return (_row_interp(vr, r, f) * step, _row_interp(vc, r, f) * step,
-                _row_interp(mg, r, f) * step)
+        return vr[r] * step, vc[r] * step, mg[r] * step
     return vr[i] * step, vc[i] * step, mg[i] * step
 
 
@@ -92,6 +99,54 @@ def path_sample(z, i, j, dr, dc):
     if (ri == rows - 1 and fr > 0.0) or (ci == cols - 1 and fc > 0.0):
         return False, math.nan
     return True, bilinear(z, ri, fr, ci, fc)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def path_exit(z, i, j, pr, pc, dr, dc):
+    """Where a step from offset ``(pr, pc)`` (inside the extent of cell centres) to
+    ``(dr, dc)`` (outside) leaves that extent: ``(lam, h)``, the fraction of the step
+    and the surface height there (NaN where no valid corner carries weight). A
+    summit on the raster's edge node is seen by the march this way, as by the
+    exact trace."""
+    rows, cols = z.shape
+    y0 = i + pr
+    x0 = j + pc
+    ey = dr - pr
+    ex = dc - pc
+    lam = 1.0
+    axis = -1
+    bound = 0.0
+    if i + dr > rows - 1 and ey > 0.0:
+        lam_y = (rows - 1 - y0) / ey
+        if lam_y < lam:
+            lam, axis, bound = lam_y, 0, rows - 1.0
+    elif i + dr < 0.0 and ey < 0.0:
+        lam_y = -y0 / ey
+        if lam_y < lam:
+            lam, axis, bound = lam_y, 0, 0.0
+    if j + dc > cols - 1 and ex > 0.0:
+        lam_x = (cols - 1 - x0) / ex
+        if lam_x < lam:
+            lam, axis, bound = lam_x, 1, cols - 1.0
+    elif j + dc < 0.0 and ex < 0.0:
+        lam_x = -x0 / ex
+        if lam_x < lam:
+            lam, axis, bound = lam_x, 1, 0.0
+    if lam < 0.0:
+        lam = 0.0
+    y = bound if axis == 0 else y0 + lam * ey
+    x = bound if axis == 1 else x0 + lam * ex
+    y = min(max(y, 0.0), rows - 1.0)
+    x = min(max(x, 0.0), cols - 1.0)
+    ri = int(math.floor(y))
+    ci = int(math.floor(x))
+    fr = y - ri
+    fc = x - ci
+    if ri == rows - 1:
+        fr = 0.0
+    if ci == cols - 1:
+        fc = 0.0
+    return lam, bilinear(z, ri, fr, ci, fc)
 
 
 @njit(cache=True, nogil=True)
@@ -154,6 +209,11 @@ def raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, n_rays, step, maxsearch, zma
                         break  # the ray is above everything from here on
                     inside, h = path_sample(z, i, j, dr, dc)
                     if not inside:
+                        # the last sample: where the path leaves the raster (its edge node)
+                        lam, h = path_exit(z, i, j, dr - ddr, dc - ddc, dr, dc)
+                        se = s - ds + lam * ds
+                        if h == h and se > 0.0 and h - z0 - curv * se * se > se * t:
+                            blocked = True
                         break
                     if h == h and h - z0 - curv * s * s > s * t:
                         blocked = True
@@ -198,6 +258,13 @@ def march_horizon(z, vr, vc, mg, step, maxsearch, zmax, curv, t_floor, r0, r1, c
                     break  # nothing further can raise the horizon
                 inside, h = path_sample(z, i, j, dr, dc)
                 if not inside:
+                    # the last sample: where the path leaves the raster (its edge node)
+                    lam, h = path_exit(z, i, j, dr - ddr, dc - ddc, dr, dc)
+                    se = s - ds + lam * ds
+                    if h == h and se > 0.0:
+                        tq = (h - z0) / se - curv * se
+                        if tq > hmax:
+                            hmax = tq
                     break
                 if h == h:
                     tq = (h - z0) / s - curv * s
@@ -295,8 +362,9 @@ def exact_horizon(z, vr, vc, mg, maxsearch, zmax, curv, t_floor, t_ceil, need, r
     the path is a quadratic ``h(s)``, so ``max (h(s) - z0) / s`` has a closed
     form (endpoints and the stationary point ``s* = sqrt((P - z0) / R)``). This
     is the limit of :func:`march_horizon` as ``step -> 0``. The direction is
-    re-read at every patch from the per-row ``vr, vc, mg`` (curved paths on
-    geographic grids). Patches with a nodata corner are not part of the
+    re-read at every patch from the per-band ``vr, vc, mg`` (paths that bend
+    at row lines on geographic grids, straight inside each patch: see
+    :mod:`demshade.paths`). Patches with a nodata corner are not part of the
     surface (see :func:`bilinear`). Arguments and result as
     :func:`march_horizon`; ``maxsearch`` is in grid units. Earth curvature
     (``curv``, see :func:`raymarch_shade`) lowers the surface by ``curv s^2``,

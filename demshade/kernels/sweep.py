@@ -34,6 +34,73 @@ from numba import njit
 BLOCK = 64  # sweep lines advanced together
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _path_ratio(A, B, C, t, s0, L, zc, curv):
+    """(h(t) - zc) / s - curv s at row fraction ``t`` of a patch, ``s = s0 - t L``."""
+    sd = s0 - t * L
+    return (A + t * (B + C * t) - zc) / sd - curv * sd
+
+
+@njit(cache=True, nogil=True)
+def _patch_peak(z, ri, c0, fc, x0, dq, s0, L, zc, curv, best):
+    """``best`` raised to the highest ``(h - zc) / s - curv s`` on a cell's own path in the
+    patch of rows ``ri .. ri + 1``, columns ``c0 .. c0 + 1`` (where its sample lay, at
+    column fraction ``fc``).
+
+    The path crosses the band at columns ``x0 + dq t`` (row fraction ``t``), at ground
+    distance ``s0 - t L`` from the cell. The heights are a quadratic of ``t``: its value
+    at the ends of the path's piece in the patch and at the stationary points of the
+    ratio (curvature aside) are all true points of the path, so the result never exceeds
+    its true horizon. Unchanged when a corner is nodata or the piece is not in the raster.
+    """
+    rows, cols = z.shape
+    if c0 + 1 >= cols or s0 - L <= 0.0 or L <= 0.0:
+        return best
+    z00 = z[ri, c0]
+    b = z[ri + 1, c0] - z00
+    c = z[ri, c0 + 1] - z00
+    d = z[ri + 1, c0 + 1] - z00 - b - c
+    if not d == d:
+        return best
+    w0 = x0 - c0
+    # the path's piece in the patch's columns: c0 <= x0 + dq t <= c0 + 1
+    t_lo = 0.0
+    t_hi = 1.0
+    if dq > 0.0:
+        t_lo = max(t_lo, -w0 / dq)
+        t_hi = min(t_hi, (1.0 - w0) / dq)
+    elif dq < 0.0:
+        t_lo = max(t_lo, (1.0 - w0) / dq)
+        t_hi = min(t_hi, -w0 / dq)
+    elif not (0.0 <= w0 <= 1.0):
+        return best
+    if not t_lo <= t_hi:
+        return best
+    A = z00 + c * w0
+    B = b + c * dq + d * w0
+    C = d * dq
+    g = _path_ratio(A, B, C, t_lo, s0, L, zc, curv)
+    if g > best:
+        best = g
+    g = _path_ratio(A, B, C, t_hi, s0, L, zc, curv)
+    if g > best:
+        best = g
+    if C != 0.0:
+        # d/dt of (h - zc) / (s0 - t L) = 0: C L t^2 - 2 C s0 t - (B s0 + (A - zc) L) = 0
+        a2 = C * L
+        b2 = -2.0 * C * s0
+        c2 = -(B * s0 + (A - zc) * L)
+        disc = b2 * b2 - 4.0 * a2 * c2
+        if disc >= 0.0:
+            q = -0.5 * (b2 + math.copysign(math.sqrt(disc), b2))
+            for tr in (q / a2, c2 / q if q != 0.0 else -1.0):
+                if t_lo < tr < t_hi:
+                    g = _path_ratio(A, B, C, tr, s0, L, zc, curv)
+                    if g > best:
+                        best = g
+    return best
+
+
 @njit(cache=True, nogil=True)
 def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, parts, out):
     """Tangent of the horizon angle of every cell of an oriented raster.
@@ -89,16 +156,42 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
         elif dq < 0.0 and q0 > 0.0 and q0 < -dq:
             tx[r] = q0 / (-dq)
             cx[r] = 0
+    # The (at most two) segments of every line between rows r - 1 and r, split at the
+    # column crossing: row fractions sta..stb, the patch's column offset sob from the
+    # line's base at r - 1, and the line's column fraction sw0 in that patch at r - 1
+    # (sw0 < 0: no segment). Along a segment the surface is a quadratic of the fraction.
+    sta = np.zeros((rows, 2))
+    stb = np.zeros((rows, 2))
+    sob = np.zeros((rows, 2), dtype=np.int64)
+    sw0 = np.full((rows, 2), -1.0)
+    sdq = np.zeros(rows)
+    for r in range(1, rows):
+        q0 = Ff[r - 1]
+        dq = (Fi[r] - Fi[r - 1]) + (Ff[r] - Ff[r - 1])
+        sdq[r] = dq
+        t = tx[r]
+        n = 2 if t > 0.0 else 1
+        for e in range(n):
+            ta = 0.0 if e == 0 else t
+            tb = (t if n == 2 else 1.0) if e == 0 else 1.0
+            ob = int(math.floor(q0 + dq * 0.5 * (ta + tb)))
+            sta[r, e] = ta
+            stb[r, e] = tb
+            sob[r, e] = ob
+            sw0[r, e] = q0 - ob
     # Lines advance together in blocks, row by row, so that the cells and
     # samples of neighbouring lines are neighbours in memory.
     nblk = BLOCK
-    cap = 2 * rows
+    cap = 4 * rows
     sD = np.empty((nblk, cap))  # each line's hull (a stack): distance, height,
     sH = np.empty((nblk, cap))  # and row position (fractional for crossings)
     sP = np.empty((nblk, cap))
     tops = np.empty(nblk, dtype=np.int64)
     dls = np.empty(nblk)
-    nq = 2 * near  # samples wait ``near`` rows to join the hull: crossing, then row
+    # samples wait ``near`` rows to join the hull, four per row in order along the line:
+    # the top of the segment before the column crossing, the crossing, the top of the
+    # segment after it, the row's own sample
+    nq = 4 * near
     qD = np.empty((nblk, nq))
     qH = np.empty((nblk, nq))
     qP = np.empty((nblk, nq))
@@ -117,7 +210,7 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
         for r in range(rows):
             f = Ff[r]
             fi = Fi[r]
-            slot = 2 * (r % near)
+            slot = 4 * (r % near)
             Dr = D[r]
             step = D[r] - D[r - 1] if r > 0 else 0.0
             for l in range(nb):
@@ -131,7 +224,7 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
                     Dr = dls[l]
                 top = tops[l]
                 # the samples of row r - near (crossing first) join the hull
-                for e in range(2):
+                for e in range(4):
                     hs = qH[l, slot + e]
                     if hs != hs:
                         continue
@@ -200,6 +293,13 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
                         if ha != ha:
                             continue
                         h = (ha - zc) / den - curv * den
+                        if not per_line and ri + 1 < rows:
+                            # the best point of the cell's own path inside the patch that
+                            # holds this sample: the line's peak lies up to half a column
+                            # off the path, whose own peak may sit elsewhere in the patch
+                            h = _patch_peak(z, ri, c0, fc, (kk - fi) + (Fi[ri] + (Ff[ri] - f)),
+                                            (Fi[ri + 1] - Fi[ri]) + (Ff[ri + 1] - Ff[ri]),
+                                            Dr - D[ri], D[ri + 1] - D[ri], zc, curv, h)
                         if h > out[r, kk]:
                             out[r, kk] = h
                 # this line's samples wait ``near`` rows before they join the hull:
@@ -211,9 +311,38 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
                         za = z[r - 1, c]
                         zb = z[r, c]
                         if za == za and zb == zb:
-                            qD[l, slot] = Dr - (1.0 - t) * step
-                            qH[l, slot] = za + t * (zb - za)
-                            qP[l, slot] = (r - 1) + t
+                            qD[l, slot + 1] = Dr - (1.0 - t) * step
+                            qH[l, slot + 1] = za + t * (zb - za)
+                            qP[l, slot + 1] = (r - 1) + t
+                if r > 0:
+                    # inside a patch the line's height is a quadratic; where it peaks
+                    # between two samples (a saddle patch: a spike's corner), the peak is
+                    # a sample too, or lines grazing a spike would miss it
+                    kp = b0 + l + Fi[r - 1]
+                    for e in range(2):
+                        if sw0[r, e] < 0.0:
+                            continue
+                        cb = kp + sob[r, e]
+                        if cb < 0 or cb + 1 >= cols:
+                            continue
+                        z00 = z[r - 1, cb]
+                        zb_ = z[r, cb] - z00
+                        zc_ = z[r - 1, cb + 1] - z00
+                        zd_ = z[r, cb + 1] - z00 - zb_ - zc_
+                        dq = sdq[r]
+                        c2 = zd_ * dq
+                        if not c2 < 0.0:  # False for NaN corners too
+                            continue
+                        w0 = sw0[r, e]
+                        tpk = -(zb_ + zc_ * dq + zd_ * w0) / (2.0 * c2)
+                        if not (sta[r, e] < tpk < stb[r, e]):
+                            continue
+                        wp = w0 + dq * tpk
+                        hp = z00 + zb_ * tpk + zc_ * wp + zd_ * tpk * wp
+                        q = slot + 2 * e
+                        qD[l, q] = Dr - (1.0 - tpk) * step
+                        qH[l, q] = hp
+                        qP[l, q] = (r - 1) + tpk
                 if k < 0 or (f > 0.0 and k + 1 >= cols):
                     continue
                 za = z[r, k]
@@ -227,9 +356,9 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
                     if za != za:
                         continue
                     hs = za
-                qD[l, slot + 1] = Dr
-                qH[l, slot + 1] = hs
-                qP[l, slot + 1] = r
+                qD[l, slot + 3] = Dr
+                qH[l, slot + 3] = hs
+                qP[l, slot + 3] = r
     for r in range(rows):
         for c in range(cols):
             if z[r, c] != z[r, c]:
