@@ -186,8 +186,9 @@ class WindowReader:
             return dem.read(tile.read, self.zscale)
 
 
-#: GDAL block cache for a run, MB, unless GDAL_CACHEMAX is set: every window is
-#: read or written once, so a large cache only adds to peak memory.
+#: GDAL block cache for a run, MB, unless GDAL_CACHEMAX is set. Bounded: most blocks are
+#: read or written once, so a large cache only adds to peak memory; but a tile's halo and
+#: the validity mask read the same blocks again, which the cache saves decoding twice.
 CACHE_MB = 64
 
 
@@ -197,7 +198,9 @@ def bounded_cache():
     the user set either in the environment."""
     env = {}
     if "GDAL_CACHEMAX" not in os.environ:
-        env["GDAL_CACHEMAX"] = CACHE_MB
+        # in bytes: rasterio hands an integer to GDALSetCacheMax64, which takes bytes (a
+        # bare 64 would be a 64-byte cache, i.e. none)
+        env["GDAL_CACHEMAX"] = CACHE_MB * 2**20
     if "GDAL_NUM_THREADS" not in os.environ:
         env["GDAL_NUM_THREADS"] = "ALL_CPUS"
     return rasterio.Env(**env)
