@@ -193,7 +193,9 @@ def plan_sweep(dx_row: np.ndarray, dy_row: np.ndarray, azimuth: float, ncols: in
         r = np.arange(ncols, dtype=np.float64)
         F = shift * r
         ell = np.hypot(dx_row, shift * dy_row)  # step length at each raster row
-        per_line = not bool(np.all(ell == ell[0]))
+        # (step lengths within a relative 1e-12 of each other are one length: a grid one ulp
+        # off uniform keeps the uniform grid's sweep)
+        per_line = bool(np.max(np.abs(ell - ell[0])) > 1e-12 * ell[0])
         D = ell[0] * r
         transpose = True
         stray = 0.0

@@ -166,7 +166,7 @@ class ShadowModel:
         # per azimuth, the highest horizon that still matters: above it every light that
         # needs this azimuth is hidden, so traces may stop there (the sky needs them all)
         self._ceil = {az: -math.inf for az in self.azimuths}
-        for k, light in enumerate(self.lights):
+        for k in range(len(self.lights)):
             for az in needed[k]:
                 self._ceil[az] = max(self._ceil[az], self._top(k, az))
         if self.horizon_floor is not None or self.method == "local":

@@ -205,9 +205,9 @@ def raymarch_shade(z, vr, vc, mg, ray_dir, ray_tan, n_rays, step, maxsearch, zma
                     g += step
                     if g > maxsearch:
                         break
-                    if head <= s * t:
-                        break  # the ray is above everything from here on
                     inside, h = path_sample(z, i, j, dr, dc)
+                    if inside and head <= s * t:
+                        break  # the ray is above everything from here on
                     if not inside:
                         # the last sample: where the path leaves the raster (its edge node)
                         lam, h = path_exit(z, i, j, dr - ddr, dc - ddc, dr, dc)
@@ -254,9 +254,9 @@ def march_horizon(z, vr, vc, mg, step, maxsearch, zmax, curv, t_floor, r0, r1, c
                 g += step
                 if g > maxsearch:
                     break
-                if head / s <= hmax:
-                    break  # nothing further can raise the horizon
                 inside, h = path_sample(z, i, j, dr, dc)
+                if inside and head / s <= hmax:
+                    break  # nothing further can raise the horizon
                 if not inside:
                     # the last sample: where the path leaves the raster (its edge node)
                     lam, h = path_exit(z, i, j, dr - ddr, dc - ddc, dr, dc)
@@ -716,7 +716,8 @@ def exact_horizon_uniform(z, ur, uc, m, maxsearch, zmax, curv, t_floor, t_ceil, 
                         if _below_tangent(z00, z01, z10, z11, z0, best, s_a):
                             prev_ok = False
                         else:
-                            ok, best = _patch_best(z00, z01, z10, z11, t * ur - pr, t * uc - pc, ur, uc, inv_m,
+                            ok, best = _patch_best(z00, z01, z10, z11, t * ur - pr, t * uc - pc,
+                                                   ur, uc, inv_m,
                                                    s_a, s_b, z0, curv, best, not prev_ok)
                             prev_ok = ok
                             if best > t_ceil:
