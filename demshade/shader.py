@@ -140,6 +140,8 @@ class ShadowModel:
         # parameters are validated once, for users, by ``api.resolve_options``
         self.lights = [x if isinstance(x, Light) else Light(x) for x in self.lights]
         self.groups, lows, needed = [], [], []
+        # analytic discs wide in azimuth (high suns): columns with their own horizons
+        self._columns = {}
         for light in self.lights:
             sun = light.sun
             groups = sun.ray_groups(self.rays) if self.rays is not None else None
@@ -152,6 +154,10 @@ class ShadowModel:
                 azs = []
             else:
                 azs = [g.azimuth for g in groups] if groups is not None else sun.azimuths()
+                cols = sun.disc_columns() if groups is None else None
+                if cols is not None:
+                    self._columns[len(needed)] = cols
+                    azs = list(dict.fromkeys(cols[0]))
             self.groups.append(groups)
             lows.append(low)
             needed.append(azs)
@@ -186,6 +192,10 @@ class ShadowModel:
         groups = self.groups[k]
         if groups is not None:
             return max(float(np.max(g.tan_alt)) for g in groups if g.azimuth == az)
+        if k in self._columns:
+            azs, _, hi = self._columns[k]
+            top = max(float(h) for a, h in zip(azs, hi, strict=True) if a == az)
+            return math.inf if top >= 90.0 else math.tan(math.radians(top))
         sun = self.lights[k].sun
         if az != sun.azimuth or sun.top >= 90.0:
             return math.inf  # the part of the disc past the zenith: keep the whole horizon
@@ -485,6 +495,19 @@ class ShadowModel:
             for g in self.groups[k]:
                 count_lit_rays(horizons[g.azimuth], g.tan_alt, counts)
             return counts / self.rays
+        if k in self._columns:
+            # the disc in two dimensions: each column's visible share of cos(alt) dalt
+            azs, lo, hi = self._columns[k]
+            num = np.zeros((r1 - r0, c1 - c0))
+            den = 0.0
+            for a, lo_j, hi_j in zip(azs, lo, hi, strict=True):
+                if hi_j <= lo_j:
+                    continue
+                s_hi = math.sin(math.radians(hi_j))
+                g = np.degrees(np.arctan(horizons[a]))
+                num += np.clip(s_hi - np.sin(np.radians(np.maximum(g, lo_j))), 0.0, None)
+                den += s_hi - math.sin(math.radians(lo_j))
+            return num / den if den > 0 else num
         hs = [horizons[az] for az in self._needed[k]]
         out = np.empty((r1 - r0, c1 - c0))
         back = hs[1] if len(hs) > 1 else hs[0]

@@ -78,6 +78,16 @@ def sincosd(deg: float) -> tuple[float, float]:
     return -c0, s0
 
 
+#: The analytic disc is taken in two dimensions (:meth:`Sun.disc_columns`) where its
+#: azimuth half-width exceeds this many radii (about 1 / cos(altitude): above about 75.5
+#: degrees altitude), there a horizon changes across the disc faster than the
+#: vertical-plane model allows.
+DISC_2D_STRETCH = 4.0
+#: Azimuth spacing (degrees) and least number of the columns of a two-dimensional disc.
+DISC_2D_STEP = 5.0
+DISC_2D_MIN = 8
+
+
 def _segment_area_below(u: np.ndarray) -> np.ndarray:
     """Fraction of a unit disc's area below the horizontal line at height ``u``."""
     u = np.clip(u, -1.0, 1.0)
@@ -218,6 +228,50 @@ class Sun:
         alts = np.where(alts > 90, 180.0 - alts, alts)
         alts = alts[alts > 0]
         return float(alts.min()) if alts.size else None
+
+    def disc_columns(self):
+        """The disc in two dimensions, for suns whose disc is wide in azimuth (high suns).
+
+        The vertical-plane model (:func:`disc_fraction_above`) takes one horizon, at the
+        sun's azimuth, for the whole disc. The disc spans azimuths up to
+        ``asin(sin r / cos alt)`` either side (all of them once the zenith lies inside
+        it), so where that half-width exceeds :data:`DISC_2D_STRETCH` radii the disc is cut into
+        vertical columns instead: azimuth nodes ``az_j`` (midpoint rule), and for each
+        the altitudes ``[lo_j, hi_j]`` (degrees, within 0..90) where the vertical great
+        circle at ``az_j`` crosses the disc. The lit fraction is then
+        ``sum_j (sin hi_j - sin max(lo_j, g_j))+ / sum_j (sin hi_j - sin lo_j)`` for the
+        horizons ``g_j`` at ``az_j`` (the area element is ``cos(alt) dalt daz``).
+        Returns ``(azimuths, lo, hi)`` or None where the vertical-plane model is used.
+        """
+        r = math.radians(self.radius)
+        if r <= 0.0 or self.top <= 0.0:
+            return None
+        alt = math.radians(self.altitude)
+        full = self.altitude + self.radius >= 90.0  # the zenith is inside the disc
+        if full:
+            hw = math.pi
+        else:
+            hw = math.asin(min(1.0, math.sin(r) / math.cos(alt)))
+        if hw <= DISC_2D_STRETCH * r:
+            return None
+        m = max(DISC_2D_MIN, math.ceil(2.0 * math.degrees(hw) / DISC_2D_STEP))
+        d = -hw + (np.arange(m) + 0.5) * (2.0 * hw / m)
+        if full:
+            # the whole circle of azimuths: nodes fixed in azimuth, so that a sun at the
+            # zenith gives the same answer whatever its azimuth
+            d = np.radians((np.arange(m) + 0.5) * (360.0 / m) - self.azimuth)
+        A = math.sin(alt)
+        B = math.cos(alt) * np.cos(d)
+        R = np.hypot(A, B)
+        phi = np.arctan2(B, A)
+        q = np.arcsin(np.clip(math.cos(r) / R, -1.0, 1.0))
+        lo = np.degrees(q - phi)
+        hi = np.degrees(math.pi - q - phi)
+        lo = np.clip(lo, 0.0, 90.0)
+        hi = np.clip(hi, 0.0, 90.0)
+        hi = np.where(math.cos(r) <= R, hi, lo)  # columns that miss the disc: empty
+        azs = [float((self.azimuth + math.degrees(x)) % 360.0) for x in d]
+        return azs, lo, hi
 
     def azimuths(self) -> list[float]:
         """Azimuths a horizon is needed for (the opposite one only past zenith)."""
