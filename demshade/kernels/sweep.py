@@ -41,7 +41,7 @@ def _path_ratio(A, B, C, t, s0, L, zc, curv):
     return (A + t * (B + C * t) - zc) / sd - curv * sd
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _patch_peak(z, ri, c0, fc, x0, dq, s0, L, zc, curv, best):
     """``best`` raised to the highest ``(h - zc) / s - curv s`` on a cell's own path in the
     patch of rows ``ri .. ri + 1``, columns ``c0 .. c0 + 1`` (where its sample lay, at
@@ -51,7 +51,9 @@ def _patch_peak(z, ri, c0, fc, x0, dq, s0, L, zc, curv, best):
     distance ``s0 - t L`` from the cell. The heights are a quadratic of ``t``: its value
     at the ends of the path's piece in the patch and at the stationary points of the
     ratio (curvature aside) are all true points of the path, so the result never exceeds
-    its true horizon. Unchanged when a corner is nodata or the piece is not in the raster.
+    its true horizon. Unchanged when a corner is nodata or the piece is not in the raster,
+    and where the heights are convex along the path (no saddle: the sample's readback is
+    kept, as elsewhere in the sweep).
     """
     rows, cols = z.shape
     if c0 + 1 >= cols or s0 - L <= 0.0 or L <= 0.0:
@@ -60,7 +62,7 @@ def _patch_peak(z, ri, c0, fc, x0, dq, s0, L, zc, curv, best):
     b = z[ri + 1, c0] - z00
     c = z[ri, c0 + 1] - z00
     d = z[ri + 1, c0 + 1] - z00 - b - c
-    if not d == d:
+    if not d * dq < 0.0:  # False for NaN corners too
         return best
     w0 = x0 - c0
     # the path's piece in the patch's columns: c0 <= x0 + dq t <= c0 + 1
