@@ -9,6 +9,10 @@ more than one ray level (0.1 at 10 rays). The stepped reference march is run
 on the small DEMs only (it is slow by design).
 
     python bench/accuracy.py            # prints and writes bench/results/accuracy.md
+    python bench/accuracy.py --quick    # without the stepped reference (prints only)
+
+A method refused on a scene (the sweep outside its proven range: east-west suns on
+geographic grids) counts as "refused" in the summary, not as an error.
 """
 
 import pathlib
@@ -19,6 +23,7 @@ import numpy as np
 
 import demshade
 from demshade import io, shader
+from demshade.errors import InputError
 from demshade.grid import cell_sizes
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -48,7 +53,9 @@ def load(name):
 
 
 def main():
+    quick = "--quick" in sys.argv[1:]
     rows = []
+    refused = {}
     for name in DEMS:
         z, cells = load(name)
         for alt in ALTS:
@@ -62,18 +69,22 @@ def main():
                 ok = ~np.isnan(ref)
                 rows.append((name, alt, az, "exact, plain trace (the reference)", t_ref, 0.0, 0.0, 0.0))
                 for label, kw, slow in CANDIDATES:
-                    if slow and z.size > SMALL:
+                    if slow and (z.size > SMALL or quick):
                         continue
                     args = dict(base, **kw)
                     t0 = time.perf_counter()
-                    s = demshade.shade(z, **args)
+                    try:
+                        s = demshade.shade(z, **args)
+                    except InputError:
+                        refused[label] = refused.get(label, 0) + 1
+                        continue
                     dt = time.perf_counter() - t0
                     d = np.abs(s - ref)[ok]
                     rows.append((name, alt, az, label, dt, float(d.max()), float(d.mean()),
                                  100.0 * float((d > 0.1 + 1e-6).mean())))
                 print(f"{name} alt {alt} az {az} done", file=sys.stderr, flush=True)
     out = ["| method | DEMs x scenes | total s | max abs err | mean abs err | worst % cells "
-           "> 1 ray level | worst scene |", "|---|---|---|---|---|---|---|"]
+           "> 1 ray level | worst scene | refused |", "|---|---|---|---|---|---|---|---|"]
     for label in ["exact, plain trace (the reference)"] + [c[0] for c in CANDIDATES]:
         sel = [r for r in rows if r[3] == label]
         if not sel:
@@ -82,13 +93,17 @@ def main():
         out.append(f"| {label} | {len({r[0] for r in sel})} x {len(sel) // len({r[0] for r in sel})}"
                    f" | {sum(r[4] for r in sel):.2f} | {max(r[5] for r in sel):.3f} | "
                    f"{np.mean([r[6] for r in sel]):.4f} | {worst[7]:.3f} | "
-                   f"{worst[0].split('.')[0]} alt {worst[1]} az {worst[2]} |")
+                   f"{worst[0].split('.')[0]} alt {worst[1]} az {worst[2]} | "
+                   f"{refused.get(label, 0)} |")
     detail = ["| DEM | alt | az | method | s | max err | mean err | % > 1 level |",
               "|---|---|---|---|---|---|---|---|"]
     detail += [f"| {r[0].split('.')[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]:.3f} | {r[5]:.3f} | "
                f"{r[6]:.4f} | {r[7]:.3f} |" for r in rows]
     text = ("## Summary (10 rays, 0.533 deg sun)\n\n" + "\n".join(out) +
             "\n\n## Every scene\n\n" + "\n".join(detail) + "\n")
+    if quick:
+        print("\n".join(out))
+        return
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "accuracy.md").write_text(text)
     print("\n".join(out))
