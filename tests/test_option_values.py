@@ -206,3 +206,17 @@ def test_rotation_and_sky_reject_non_finite():
         sky_view(np.zeros((8, 8)), zscale=math.nan)
     with pytest.raises(InputError):
         sky_view(np.zeros((8, 8)), maxsearch=math.inf)
+
+
+def test_sky_option_values_are_usage_errors(tmp_path):
+    """sky validates its shading options before the DEM is opened: exit 2, like shade."""
+    from click.testing import CliRunner
+
+    from demshade.cli.main import cli
+
+    out = tmp_path / "svf.tif"
+    r = CliRunner().invoke(cli, ["sky", str(tmp_path / "not-read.tif"), "-o", str(out),
+                                 "--memory-limit", "100"])
+    assert r.exit_code == 2, r.output
+    assert "memory limit" in r.output
+    assert not out.exists()

@@ -61,6 +61,12 @@ def sky(ctx, dem, output, directions, weighting, maxsearch, quality, method, zsc
     try:
         check_stdout(output, as_json, quicklook)
         creation = parse_creation_options(creation_options)
+        # option values are usage errors (exit 2), found before the DEM is opened
+        from ..options import resolve_options
+        from ..sky import _options
+        resolve_options(**_options(directions, maxsearch, quality, method, weighting,
+                                   zscale=zscale, curvature=curvature, tile_size=tile_size,
+                                   workers=workers, memory_limit=memory_limit)[0])
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
     # the one write guard over every file this run writes, before any work (exit 1)
