@@ -195,13 +195,61 @@ class Sun:
             return np.full(rays, self.altitude)
         return self.altitude + self.radius * equal_area_offsets(rays)
 
+    def rays_2d(self, rays: int):
+        """Counted rays over the disc in two dimensions (high suns), or None.
+
+        Where :meth:`disc_columns` takes the disc in two dimensions, the ``rays`` rays
+        are spread over its area (a Vogel spiral: ray ``k`` at ``sqrt((k + 0.5) / n)``
+        radii, the golden angle apart; one ray is the centre), in a frame fixed to
+        north (so a sun at the zenith is the same at every azimuth); each ray's
+        azimuth is that of the nearest column (the horizons of the columns serve the
+        rays). Returns ``(altitudes, azimuths)`` in degrees; counted rays converge to
+        the two-dimensional disc fraction.
+        """
+        cols = self.disc_columns()
+        if cols is None:
+            return None
+        n = int(rays)
+        k = np.arange(n, dtype=np.float64)
+        rr = np.sqrt((k + 0.5) / n) if n > 1 else np.zeros(1)
+        th = k * (math.pi * (3.0 - math.sqrt(5.0)))
+        alt, az, r = (math.radians(self.altitude), math.radians(self.azimuth),
+                      math.radians(self.radius))
+        S = np.array([math.cos(alt) * math.sin(az), math.cos(alt) * math.cos(az), math.sin(alt)])
+        e1 = np.array([S[2], 0.0, -S[0]])  # north x S: horizontal, toward the east at the zenith
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(S, e1)
+        a = r * rr
+        P = (np.cos(a)[:, None] * S + np.sin(a)[:, None]
+             * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2))
+        alts = np.degrees(np.arcsin(np.clip(P[:, 2], -1.0, 1.0)))
+        azr = np.degrees(np.arctan2(P[:, 0], P[:, 1])) % 360.0
+        nodes = np.asarray(cols[0])
+        m = nodes.size
+        if self.altitude + self.radius >= 90.0:  # nodes (j + 0.5) 360 / m, fixed in azimuth
+            j = np.floor(azr / (360.0 / m)).astype(np.int64)
+        else:  # nodes evenly over [-hw, hw] about the sun's azimuth
+            hw = math.degrees(math.asin(min(1.0, math.sin(r) / math.cos(alt))))
+            rel = (azr - self.azimuth + 180.0) % 360.0 - 180.0
+            j = np.floor((rel + hw) / (2.0 * hw / m)).astype(np.int64)
+        return alts, nodes[np.clip(j, 0, m - 1)]
+
     def ray_groups(self, rays: int) -> list[RayGroup]:
-        """Rays above the horizon, grouped by azimuth (at most two groups).
+        """Rays above the horizon, grouped by azimuth (at most two groups, or one per
+        column of a two-dimensional disc, :meth:`rays_2d`).
 
         Rays at or below altitude 0 are dropped (they never light a cell) but
         still count in the denominator ``rays``. Rays past the zenith are
         folded onto ``azimuth + 180``.
         """
+        two = self.rays_2d(rays) if rays >= 1 and self.radius > 0 else None
+        if two is not None:
+            alts, azs = two
+            groups = {}
+            for a, z in zip(alts, azs, strict=True):
+                if a > 0:
+                    groups.setdefault(float(z), []).append(a)
+            return [RayGroup(z, _tand(np.array(sorted(v)))) for z, v in sorted(groups.items())]
         alts = self.ray_altitudes(rays)
         direct = alts[(alts > 0) & (alts <= 90)]
         folded = 180.0 - alts[alts > 90]
@@ -224,8 +272,12 @@ class Sun:
             if self.top <= 0:
                 return None
             return max(self.bottom, 0.0)
-        alts = self.ray_altitudes(rays)
-        alts = np.where(alts > 90, 180.0 - alts, alts)
+        two = self.rays_2d(rays) if rays >= 1 and self.radius > 0 else None
+        if two is not None:
+            alts = two[0]
+        else:
+            alts = self.ray_altitudes(rays)
+            alts = np.where(alts > 90, 180.0 - alts, alts)
         alts = alts[alts > 0]
         return float(alts.min()) if alts.size else None
 

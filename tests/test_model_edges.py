@@ -267,11 +267,13 @@ def test_only_high_suns_take_the_disc_in_two_dimensions():
         np.testing.assert_allclose(s, 1.0, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("rays", [None, 10, 200])
 @pytest.mark.parametrize("e", [0.1, 0.2, 0.25])
-def test_a_trench_under_the_zenith_sun_matches_the_two_dimensional_disc(e):
+def test_a_trench_under_the_zenith_sun_matches_the_two_dimensional_disc(e, rays):
     """A long trench whose walls rise to ``e`` degrees from the zenith, seen from its floor
     centre: the sky is the strip ``|x| < e`` across the disc (radius r), lit fraction
-    ``(2/pi) (u sqrt(1 - u^2) + asin u)``, ``u = e / r``, at every azimuth of the sun."""
+    ``(2/pi) (u sqrt(1 - u^2) + asin u)``, ``u = e / r``, at every azimuth of the sun (the
+    analytic disc to the columns' quadrature, counted rays to about a ray level)."""
     half = 2.0  # metres from the floor centre to each wall's top (1 m cells)
     depth = half * math.tan(math.radians(90.0 - e))
     z = np.full((41, 21), depth)
@@ -279,22 +281,24 @@ def test_a_trench_under_the_zenith_sun_matches_the_two_dimensional_disc(e):
     r = 0.533 / 2
     u = e / r
     closed = 2.0 / math.pi * (u * math.sqrt(1.0 - u * u) + math.asin(u))
-    kw = dict(cellsize=(1.0, 1.0), altitude=90.0, rays=None, curvature=False)
+    kw = dict(cellsize=(1.0, 1.0), altitude=90.0, rays=rays, curvature=False)
     got = [float(demshade.shade(z, azimuth=az, **kw)[20, 10]) for az in (0, 37, 90, 200)]
     np.testing.assert_allclose(got, got[0], rtol=0, atol=1e-6)  # any azimuth alike
-    assert abs(got[0] - closed) < 2e-3
+    assert abs(got[0] - closed) < (2e-3 if rays is None else 1.0 / rays)
 
 
 def test_bounded_and_plain_traces_agree_on_the_two_dimensional_disc():
     from conftest import rough_terrain
     import demshade.shader as shader
     z = rough_terrain(40, 40, seed=4, relief=400.0)
-    kw = dict(cellsize=(10.0, 10.0), azimuth=200, altitude=84.0, rays=None, sun_diameter=4.0)
-    bounded = demshade.shade(z, **kw)
-    shader.BOUNDED = False
-    try:
-        plain = demshade.shade(z, **kw)
-    finally:
-        shader.BOUNDED = True
-    np.testing.assert_array_equal(bounded, plain)
-    assert np.nanmin(bounded) < 0.99
+    for rays in (None, 10):
+        kw = dict(cellsize=(10.0, 10.0), azimuth=200, altitude=84.0, rays=rays,
+                  sun_diameter=4.0)
+        bounded = demshade.shade(z, **kw)
+        shader.BOUNDED = False
+        try:
+            plain = demshade.shade(z, **kw)
+        finally:
+            shader.BOUNDED = True
+        np.testing.assert_array_equal(bounded, plain)
+        assert np.nanmin(bounded) < 0.99

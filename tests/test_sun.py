@@ -26,8 +26,10 @@ def test_rays_below_horizon_are_dropped_and_past_zenith_folded():
     s = Sun(30.0, 0.0, 1.0)
     groups = s.ray_groups(10)
     assert sum(g.tan_alt.size for g in groups) == 5
+    # a sun at the zenith: its rays spread over the disc in two dimensions (see
+    # tests/test_model_edges.py), all of them above the horizon, on several azimuths
     z = Sun(30.0, 90.0, 1.0).ray_groups(10)
-    assert [g.azimuth for g in z] == [30.0, 210.0]
+    assert len(z) > 2 and sum(g.tan_alt.size for g in z) == 10
     assert all(np.all(g.tan_alt > 0) for g in z)
 
 
