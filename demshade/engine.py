@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import threading
 from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 from .errors import InputError
 from .tiling import Tile

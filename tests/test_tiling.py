@@ -56,7 +56,8 @@ def test_sweep_tiles_grow_with_the_halo_and_results_do_not_change():
     small = [Tile(0, (0, 10, 0, 10), (0, 10, 0, 10), (3, 0, 0, 3))]
     assert sweep_tile_size(64, small, (1000, 1000)) == 64
     big = [Tile(0, (0, 10, 0, 10), (0, 10, 0, 10), (700, 0, 0, 0))]
-    assert sweep_tile_size(64, big, (1000, 1000)) == 1024  # one tile over the whole raster (a multiple of 256)
+    # one tile over the whole raster (a multiple of 256)
+    assert sweep_tile_size(64, big, (1000, 1000)) == 1024
     assert sweep_tile_size(64, big, (5000, 5000)) == 1536
     # a low sun over relief: the sweep's plan enlarges its tiles, the answer is the same
     z = rough_terrain(80, 80, seed=3, relief=800)
