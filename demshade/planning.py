@@ -275,8 +275,8 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
     Peak = :data:`BASE_MB` + the largest tiles that can be in flight at once + the
     model's tables (per-azimuth geometry, ray tables).
     Time per cell (2 cores, bench/speed.py and the real DEMs of
-    bench/accuracy.py): sweep ``10 + 63 * passes`` ns per read cell and
-    azimuth; the bounded exact trace on uniform grids ``30 + 0.13 * reach`` ns per
+    bench/accuracy.py): sweep ``30 + 105 * passes`` ns per read cell and
+    azimuth (recalibrated after the sweep began sampling each patch's interior peak); the bounded exact trace on uniform grids ``30 + 0.13 * reach`` ns per
     core cell plus 10 ns per read cell, the plain one ``40 + 3.6 * mean reach`` ns
     (half that bounded, on grids whose cell size changes with the row), with the
     reach in cells; march 5.4 ns per step (and per ray
@@ -298,7 +298,7 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
     core = sum((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in tiles)
     mean_reach = max(1.0, 0.5 * model.reach_cells)
     if model.method == "sweep":
-        ns = read * (10.0 + 63.0 * model.passes) * naz
+        ns = read * (30.0 + 105.0 * model.passes) * naz
     elif model.method == "exact" and model.bounded and model.uniform:
         ns = (core * (30.0 + 0.13 * model.reach_cells) + read * 10.0) * naz
     elif model.method == "exact":
