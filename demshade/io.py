@@ -15,11 +15,12 @@ import math
 import os
 import sys
 import threading
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import rasterio
-from rasterio.errors import RasterioError
+from rasterio.errors import NotGeoreferencedWarning, RasterioError
 from rasterio.windows import Window
 
 from .errors import InputError
@@ -245,7 +246,11 @@ def open_raster(path: str, what: str = "raster"):
     if os.path.isdir(path):
         raise InputError(f"{path}: is a directory, not a raster; give a {what} file")
     try:
-        ds = rasterio.open(path)
+        with warnings.catch_warnings():
+            # rasterio warns, in several lines, of a raster without a geotransform;
+            # check_georeferencing says what that means in one
+            warnings.simplefilter("ignore", NotGeoreferencedWarning)
+            ds = rasterio.open(path)
     except RasterioError as e:
         raise InputError(f"{label}: not a readable raster ({gdal_cause(e)}); give a GeoTIFF or "
                          f"another GDAL-readable {what}") from None
@@ -263,10 +268,6 @@ def check_georeferencing(ds, path: str):
     the origin), so such a raster would be shaded, or composited, on the wrong
     ground. :class:`InputError` naming the ``gdalwarp`` command that grids it.
     """
-    import warnings
-
-    from rasterio.errors import NotGeoreferencedWarning
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NotGeoreferencedWarning)  # said below, in one line
         if not ds.transform.is_identity:
@@ -295,6 +296,12 @@ def check_georeferencing(ds, path: str):
         raise InputError(f"{path}: georeferenced only by rational polynomial coefficients "
                          "(RPCs), not a grid; warp it first: gdalwarp -rpc -t_srs EPSG:4326 "
                          f"{path} warped.tif")
+    if ds.crs:
+        # a CRS but no geotransform: GDAL's stand-in identity would put 1-unit cells at the
+        # CRS's origin, i.e. shade (and line up) the wrong ground with no hint
+        raise InputError(f"{path}: has a CRS but no geotransform (no cell size or position); "
+                         "set one, e.g. gdal_edit.py -a_ullr ULX ULY LRX LRY "
+                         f"{path}, or warp it to a grid with gdalwarp")
 
 
 def _first_line(e) -> str:

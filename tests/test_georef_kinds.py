@@ -134,3 +134,49 @@ def test_geolocation_arrays_only_are_refused(runner, tmp_path):
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("Error")]
     assert len(errors) == 1 and "geolocation arrays" in errors[0]
     assert "gdalwarp -geoloc" in errors[0]
+
+
+def no_transform_tif(path, z, crs):
+    """A GeoTIFF with no geotransform (GDAL then reports the identity), with or without a CRS."""
+    import warnings
+
+    from rasterio.errors import NotGeoreferencedWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+        with rasterio.open(path, "w", driver="GTiff", width=z.shape[1], height=z.shape[0],
+                           count=1, dtype=z.dtype, crs=crs) as ds:
+            ds.write(z, 1)
+    return str(path)
+
+
+@pytest.mark.parametrize("command", [["shade"], ["hillshade"], ["sky"], ["plan"]])
+def test_crs_without_geotransform_is_refused(runner, tmp_path, command):
+    """A CRS but no geotransform would be shaded on 1 m cells at the CRS's origin: refused in
+    one line (and no rasterio warning lines before it)."""
+    z = rough_terrain(24, 24, seed=2, relief=300.0).astype("float32")
+    src = no_transform_tif(tmp_path / "crs_only.tif", z, CRS.from_epsg(32618))
+    out = tmp_path / "o.tif"
+    args = command + [src] + ([] if command == ["plan"] else ["-o", str(out)])
+    r = runner.invoke(cli, args)
+    assert r.exit_code == 1, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "has a CRS but no geotransform" in lines[0] and "gdal_edit.py -a_ullr" in lines[0]
+    assert not out.exists()
+
+
+def test_no_crs_no_geotransform_warns_in_one_line(runner, tmp_path):
+    """A bare heightmap (no CRS, no geotransform) is shaded on 1-unit cells with demshade's one
+    warning line, not rasterio's NotGeoreferencedWarning lines."""
+    z = np.zeros((16, 16), dtype="float32")
+    z[8, 8] = 3.0
+    src = no_transform_tif(tmp_path / "bare.tif", z, None)
+    out = tmp_path / "o.tif"
+    r = runner.invoke(cli, ["shade", src, "-o", str(out), "-a", "270", "-e", "45"])
+    assert r.exit_code == 0, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no CRS" in lines[0], r.stderr
+    with rasterio.open(out) as ds:
+        s = ds.read(1)
+    assert s[8, 9] < 1.0 and s[8, 7] == 1.0  # a sun from the west: the shadow falls east

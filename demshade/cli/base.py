@@ -216,3 +216,7 @@ def setup_logging(ctx, verbose: int, quiet: bool):
 
     warnings.showwarning = show
     warnings.simplefilter("always", DemshadeWarning)
+    # rasterio's own multi-line notes on rasters without a geotransform: demshade refuses
+    # those with a CRS and says "no CRS" in one line for the others (io.check_georeferencing)
+    from rasterio.errors import NotGeoreferencedWarning
+    warnings.simplefilter("ignore", NotGeoreferencedWarning)
