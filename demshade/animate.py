@@ -113,8 +113,11 @@ def parse_tz(text: str | None) -> dt.tzinfo:
     m = re.fullmatch(r"([+-])(\d{1,2}):?(\d{2})?", str(text).strip())
     if m:
         sign = -1 if m.group(1) == "-" else 1
-        return dt.timezone(sign * dt.timedelta(hours=int(m.group(2)),
-                                               minutes=int(m.group(3) or 0)))
+        hours, minutes = int(m.group(2)), int(m.group(3) or 0)
+        if minutes >= 60 or hours * 60 + minutes >= 24 * 60:
+            raise InputError(f"--tz {text!r}: a UTC offset is under 24 hours, with minutes "
+                             "under 60 (e.g. -05:00, +05:30)")
+        return dt.timezone(sign * dt.timedelta(hours=hours, minutes=minutes))
     try:
         from zoneinfo import ZoneInfo
         return ZoneInfo(str(text))

@@ -220,3 +220,27 @@ def test_sky_option_values_are_usage_errors(tmp_path):
     assert r.exit_code == 2, r.output
     assert "memory limit" in r.output
     assert not out.exists()
+
+
+@pytest.mark.parametrize("tz", ["+99:00", "-24:00", "+05:60", "+2400"])
+def test_animate_tz_out_of_range_is_a_usage_error(tmp_path, tz):
+    """An offset datetime cannot hold is a usage error naming --tz, not "unexpected error"."""
+    from click.testing import CliRunner
+
+    from demshade.cli.main import cli
+
+    from conftest import SAMPLE
+
+    dem = str(SAMPLE / "rmnp_dem.tif")
+    r = CliRunner().invoke(cli, ["animate", dem, "-o", str(tmp_path / "fr"), "--date",
+                                 "2026-06-21", "--tz", tz])
+    assert r.exit_code == 2, r.output
+    assert "--tz" in r.output and "unexpected" not in r.output
+    assert not (tmp_path / "fr").exists() or not any((tmp_path / "fr").iterdir())
+
+
+def test_animate_tz_offsets_in_range():
+    from demshade.animate import parse_tz
+
+    assert parse_tz("+05:30").utcoffset(None).total_seconds() == 5.5 * 3600
+    assert parse_tz("-23:59").utcoffset(None).total_seconds() == -(23 * 3600 + 59 * 60)
