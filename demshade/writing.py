@@ -85,8 +85,8 @@ def output_nodata(dtype: str, input_nodata, has_nan: bool):
     """The nodata value written to the output, and a note if it had to change.
 
     uint8 output always uses 255. float32 output keeps the input's nodata
-    value unless it falls in the 0..1 intensity range (then NaN); with no
-    declared nodata but NaN cells, NaN.
+    value unless it falls in the 0..1 intensity range or has no exact float32
+    value (then NaN); with no declared nodata but NaN cells, NaN.
     """
     if dtype == "uint8":
         return UINT8_NODATA, None
@@ -95,7 +95,14 @@ def output_nodata(dtype: str, input_nodata, has_nan: bool):
     if not math.isnan(input_nodata) and 0.0 <= input_nodata <= 1.0:
         return float("nan"), (f"the input nodata {input_nodata:g} is a valid intensity; "
                               "the output uses NaN as nodata")
-    return float(np.float32(input_nodata)), None
+    with np.errstate(over="ignore"):
+        nd32 = np.float32(input_nodata)
+    if not math.isnan(input_nodata) and float(nd32) != float(input_nodata):
+        # -1e300 overflows to -inf, 4294967295 (uint32) rounds to 4294967296: either would
+        # write a nodata value that is not the input's
+        return float("nan"), (f"the input nodata {input_nodata:.17g} has no exact float32 "
+                              "value; the output uses NaN as nodata")
+    return float(nd32), None
 
 
 def parse_creation_options(items) -> dict:

@@ -286,3 +286,18 @@ def test_composite_read_errors_name_gdals_cause(tmp_path, runner):
             assert res.exit_code == 1 and cause in res.output, res.output
             assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
             assert not os.path.exists(tmp_path / "c.tif")
+
+
+@pytest.mark.parametrize("nodata", [-1e300, 4294967295.0, -1e-50])
+def test_nodata_without_an_exact_float32_value_becomes_nan(nodata):
+    """A float32 output cannot hold -1e300 (overflow to -inf) or 4294967295 (rounds up): NaN,
+    with a note, never a silently different nodata value."""
+    import warnings
+
+    from demshade.writing import output_nodata
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no RuntimeWarning from the cast either
+        value, note = output_nodata("float32", nodata, False)
+    assert np.isnan(value) and "float32" in note
+    assert output_nodata("float32", -9999.0, False) == (-9999.0, None)
