@@ -20,7 +20,6 @@ import json
 import math
 import os
 import re
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +27,7 @@ import numpy as np
 from . import io as rio_io
 from . import writing
 from .api import resolve_options, shade_file, sun_at
-from .engine import default_workers
+from .engine import GRACE, default_workers, run_pool
 from .errors import InputError, OutputError
 from .options import BASE_MB, DEFAULT_MEMORY_MB, human_mb
 
@@ -271,27 +270,19 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over=None, compos
                 writing.discard(tmp)
         return ks
 
-    done = len(frames) - len(todo)
+    done = [len(frames) - len(todo)]
     if progress:
-        progress(done, len(frames))
-    if parallel == 1:
-        for ks in jobs:
-            run(ks)
-            done += len(ks)
-            if progress:
-                progress(done, len(frames))
-    else:
-        with ThreadPoolExecutor(parallel, thread_name_prefix="frame") as pool:
-            futures = [pool.submit(run, ks) for ks in jobs]
-            try:
-                for fut in as_completed(futures):
-                    done += len(fut.result())
-                    if progress:
-                        progress(done, len(frames))
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+        progress(done[0], len(frames))
+
+    def finished(ks, _):
+        done[0] += len(ks)
+        if progress:
+            progress(done[0], len(frames))
+
+    # passes in threads (one at least: this thread only waits, so a signal stops the run at
+    # once); a failure or a signal cancels the others (see demshade.engine.run_pool), the
+    # outer grace leaving each pass's own run time to notice and remove its files
+    run_pool(jobs, run, parallel, finished, name="frame", grace=GRACE + 0.5)
     return {"frames": paths, "skipped": len(frames) - len(todo), "passes": len(jobs)}
 
 

@@ -8,13 +8,155 @@ is reported through a callback, never printed here.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import os
 import threading
+import time
 from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from collections.abc import Callable, Sequence
 
 from .errors import InputError
 from .tiling import Tile
+
+#: after a run fails or is interrupted, the longest the caller waits (seconds) for the
+#: tiles (frames) already computing to notice; a kernel call cannot be interrupted, so a
+#: worker may still be inside one when the exception is re-raised (it then stops at its
+#: next :func:`checkpoint` and never reads or writes again)
+GRACE = 1.0
+
+
+class Cancelled(BaseException):
+    """Raised by :func:`checkpoint` in a worker whose run was cancelled (another tile
+    failed, or the caller got Ctrl-C or a signal). A BaseException, so that no
+    ``except Exception`` on the way turns it into an error of its own; it never
+    reaches the caller of :func:`run_tiles`, which re-raises the cause."""
+
+
+class CancelScope:
+    """The cancel flag of one run; a run inside another (an animation's pass) is
+    cancelled with it."""
+
+    def __init__(self, parent: CancelScope | None = None):
+        self.parent = parent
+        self._event = threading.Event()
+
+    def cancel(self):
+        self._event.set()
+
+    def cancelled(self) -> bool:
+        return self._event.is_set() or (self.parent is not None and self.parent.cancelled())
+
+
+_SCOPE: contextvars.ContextVar = contextvars.ContextVar("demshade_cancel", default=None)
+_BUSY = [0]  # tiles and frames computing now, in every run of this process
+_BUSY_LOCK = threading.Lock()
+
+
+def cancelled() -> bool:
+    """Whether the run this thread works for was cancelled (False outside a run)."""
+    scope = _SCOPE.get()
+    return scope is not None and scope.cancelled()
+
+
+def checkpoint():
+    """Raise :class:`Cancelled` if the run this thread works for was cancelled. Per-tile
+    models call it between kernel calls (horizon passes, azimuths, lights): cheap, and
+    a no-op outside :func:`run_tiles`."""
+    scope = _SCOPE.get()
+    if scope is not None and scope.cancelled():
+        raise Cancelled
+
+
+def checker() -> Callable[[], None]:
+    """:func:`checkpoint` bound to this thread's run, for helper threads (which do not
+    inherit the run's context)."""
+    scope = _SCOPE.get()
+
+    def check():
+        if scope is not None and scope.cancelled():
+            raise Cancelled
+    return check
+
+
+def busy() -> int:
+    """How many tiles or frames are still computing in this process (the CLI's signal
+    path uses it: a kernel call cannot be interrupted)."""
+    return _BUSY[0]
+
+
+@contextlib.contextmanager
+def _working(scope: CancelScope):
+    """This thread works for ``scope``'s run (counted in :func:`busy`)."""
+    token = _SCOPE.set(scope)
+    with _BUSY_LOCK:
+        _BUSY[0] += 1
+    try:
+        yield
+    finally:
+        with _BUSY_LOCK:
+            _BUSY[0] -= 1
+        _SCOPE.reset(token)
+
+
+def run_pool(jobs: Sequence, fn: Callable, workers: int, on_done: Callable | None = None,
+             name: str = "demshade", grace: float | None = None, lock=None):
+    """``on_done(job, fn(job))`` for each job, in up to ``workers`` threads (at least one:
+    the calling thread only waits, so Ctrl-C and signals reach it at once).
+
+    The first exception of a job, or one raised in the calling thread (Ctrl-C, a
+    signal's), cancels the run: jobs not started never start, running ones stop at
+    their next :func:`checkpoint`, and the exception is re-raised after at most
+    ``grace`` seconds (:data:`GRACE`) of waiting for them. When ``lock`` (the jobs'
+    read/write lock) is given it is held while the run is marked cancelled, so no job
+    is reading or writing when the exception leaves (jobs must check
+    :func:`cancelled` under it). A run inside another run's job is cancelled with it.
+    """
+    from . import writing
+
+    grace = GRACE if grace is None else grace
+    scope = CancelScope(_SCOPE.get())
+
+    def job(j):
+        with _working(scope):
+            checkpoint()
+            return fn(j)
+
+    pool = ThreadPoolExecutor(max_workers=max(1, min(workers, len(jobs))),
+                              thread_name_prefix=name)
+    futures = {}
+    try:
+        for j in jobs:  # each job in a copy of the caller's context (np.errstate, ...)
+            futures[pool.submit(contextvars.copy_context().run, job, j)] = j
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_EXCEPTION, timeout=0.2)
+            for f in finished:
+                result = f.result()  # re-raises a job's exception
+                if on_done:
+                    on_done(futures[f], result)
+            if scope.parent is not None and scope.parent.cancelled():
+                raise Cancelled
+            writing._interrupted()  # a signal whose exception was swallowed (the CLI's hook)
+    except BaseException:
+        _cancel(scope, pool, futures, grace, lock)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _cancel(scope, pool, futures, grace, lock):
+    deadline = time.monotonic() + grace
+    if lock is not None:
+        got = lock.acquire(timeout=grace)  # no job is reading or writing ...
+        scope.cancel()  # ... and none will again
+        if got:
+            lock.release()
+    else:
+        scope.cancel()
+    pool.shutdown(wait=False, cancel_futures=True)
+    running = [f for f in futures if not f.done()]
+    if running:
+        wait(running, timeout=max(0.0, deadline - time.monotonic()))
 
 
 def default_workers() -> int:
@@ -30,43 +172,34 @@ def run_tiles(tiles: Sequence[Tile], read: Callable, compute: Callable, write: C
     """For each tile: ``write(tile, compute(read(tile), tile))``.
 
     ``read`` and ``write`` are called under one lock; ``compute`` runs
-    unlocked in up to ``workers`` threads. The first exception raised by any
-    tile cancels the tiles not yet started and is re-raised here;
-    ``KeyboardInterrupt`` does the same.
+    unlocked in up to ``workers`` threads (the calling thread only waits). The
+    first exception raised by any tile, or ``KeyboardInterrupt`` (a signal's
+    exception) in the calling thread, cancels the run (see :func:`run_pool`):
+    it is re-raised within about :data:`GRACE` seconds, no tile reads or
+    writes after it, and tiles still inside a kernel call stop at their next
+    :func:`checkpoint`.
     """
     workers = workers or default_workers()
     lock = threading.Lock()
     total = len(tiles)
-    done = 0
+    done = [0]
 
     def one(tile):
         with lock:
+            checkpoint()
             data = read(tile)
         result = compute(data, tile)
         with lock:
+            checkpoint()  # a cancelled run writes nothing more
             write(tile, result)
 
-    if workers == 1 or total <= 1:
-        for tile in tiles:
-            one(tile)
-            done += 1
-            if progress:
-                progress(done, total)
-        return
-    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="demshade")
-    try:
-        pending = {pool.submit(one, t) for t in tiles}
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_EXCEPTION, timeout=0.2)
-            for f in finished:
-                f.result()  # re-raises a tile's exception
-                done += 1
-                if progress:
-                    progress(done, total)
-    except BaseException:
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+    def finished(tile, _):
+        done[0] += 1
+        if progress:
+            progress(done[0], total)
+
+    if total:
+        run_pool(tiles, one, workers, finished, lock=lock)
 
 
 def _remote_tile(model_compute, reader, tile):

@@ -45,6 +45,7 @@ from .kernels.raymarch import (exact_horizon, exact_horizon_uniform, first_patch
                                march_horizon, max_pyramid, raymarch_shade)
 from .kernels.sweep import sweep_horizon, sweep_lit
 from .paths import band_directions, march_directions, plan_sweep
+from .engine import checker, checkpoint
 from .errors import InputError
 from .sun import Light
 from .tiling import Tile
@@ -271,6 +272,7 @@ class ShadowModel:
         pool = ThreadPoolExecutor(self.inner) if self.inner > 1 else None
         try:
             for k in range(self.passes):
+                checkpoint()
                 # each pass shifts the lines by k / passes of a column; every pass gives
                 # true samples of each cell's own profile, so their maximum is too
                 F = g.Fi[orr] + (g.Ff[orr] + k / self.passes)
@@ -396,7 +398,10 @@ class ShadowModel:
                 pyramid.append(max_pyramid(z))
             pyr = pyramid[0]
 
+        check = checker()  # helper threads do not see the run's context
+
         def band(a, b):  # rows a..b of the core: disjoint slices of ``out``
+            check()
             o = out[a - r0:b - r0]
             if self._uniform:
                 sel = _EVERY if need is None else need[a - r0:b - r0]
@@ -457,10 +462,12 @@ class ShadowModel:
         if self.method not in ("reference", "local"):
             # one horizon per distinct azimuth, shared by all lights that need it
             pyramid = []  # built by the first trace that needs it
-            horizons = {az: self.horizon(z, tile, az, self._ceil[az], pyramid)
-                        for az in self.azimuths}
+            for az in self.azimuths:
+                checkpoint()  # a cancelled run stops between kernel calls
+                horizons[az] = self.horizon(z, tile, az, self._ceil[az], pyramid)
         out = []
         for k, light in enumerate(self.lights):
+            checkpoint()
             if not self._lit[k]:
                 out.append(None)
                 continue

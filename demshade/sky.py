@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from .api import resolve_options, shade_array, shade_file
+from .engine import checkpoint
 from .errors import InputError
 from .kernels.sky import sky_accumulate
 
@@ -48,6 +49,7 @@ class SkyModel:
         r0, r1, c0, c1 = tile.core_in_read
         acc = np.zeros((r1 - r0, c1 - c0))
         for az in self.azimuths:
+            checkpoint()  # a cancelled run stops between horizons (a kernel call cannot)
             sky_accumulate(self.model.horizon(z, tile, az), self.squared, acc)
         out = (1.0 - acc / len(self.azimuths)).astype(np.float32)
         out[np.isnan(z[r0:r1, c0:c1])] = np.nan

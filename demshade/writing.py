@@ -331,6 +331,9 @@ interrupt_check = None
 def _interrupted():
     if interrupt_check is not None:
         interrupt_check()
+    from .engine import checkpoint
+
+    checkpoint()  # a cancelled run (another tile or frame failed, a signal) writes nothing
 
 
 #: the mark in every temporary name (``.NAME.demshade-HOST-PID-RANDOM.part``)

@@ -414,6 +414,83 @@ def test_sigterm_and_sighup_clean_up_like_ctrl_c(slow_dem, tmp_path, sig, code, 
     assert stdout == b""
 
 
+@pytest.fixture(scope="module")
+def long_kernel_dem(tmp_path_factory):
+    """One tile whose every march horizon pass is one kernel call of seconds."""
+    d = tmp_path_factory.mktemp("long")
+    return write_tif(d / "dem.tif", rough_terrain(520, 520, seed=5, relief=600).astype("float32"))
+
+
+@pytest.mark.parametrize("sig,code,text", [(signal.SIGTERM, 143, "terminated"),
+                                           (signal.SIGINT, 130, "interrupted")],
+                         ids=["TERM", "INT"])
+def test_a_signal_ends_a_run_whose_worker_is_inside_a_long_kernel_call(long_kernel_dem, tmp_path,
+                                                                       sig, code, text):
+    # sky --method march runs one uninterruptible kernel call per direction in a worker
+    # thread: the run must not wait for it (nor for the other directions) after the signal
+    out_dir = tmp_path / "out"
+    tmpdir = tmp_path / "tmp"
+    out_dir.mkdir()
+    tmpdir.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmpdir))
+    args = ["sky", long_kernel_dem, "-o", str(out_dir / "s.tif"), "-n", "32", "--method",
+            "march", "--tile-size", "520", "-j", "2"]
+    proc = _run_until_part(args, out_dir, env)
+    assert proc.poll() is None, proc.communicate()
+    time.sleep(0.3)  # well inside the first horizon pass
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=60)
+    took = time.monotonic() - t0
+    assert proc.returncode == code, stderr
+    assert took < 4, took  # not the remaining passes (each seconds long)
+    lines = stderr.decode().strip().splitlines()
+    assert len(lines) == 1 and text in lines[0] and "no output" in lines[0], lines
+    assert os.listdir(out_dir) == [] and os.listdir(tmpdir) == []
+
+
+def test_a_failed_tile_cancels_the_run_without_waiting_for_busy_workers():
+    # the library's side: the first failure is re-raised within the grace period while a
+    # worker is still busy; no tile is written after it, and busy workers stop at their
+    # next checkpoint
+    import threading
+
+    from demshade import engine
+
+    release = threading.Event()
+    stopped = []
+    written = []
+
+    def compute(data, tile):
+        if tile == 0:
+            raise ValueError("boom")
+        if tile == 1:
+            release.wait(10)  # an uninterruptible kernel call, as far as the pool knows
+            try:
+                engine.checkpoint()
+            except engine.Cancelled:
+                stopped.append(tile)
+                raise
+        return tile
+
+    def write(tile, data):
+        written.append(tile)
+
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="boom"):
+        engine.run_tiles(list(range(50)), lambda t: t, compute, write, workers=2)
+    took = time.monotonic() - t0
+    assert took < engine.GRACE + 0.8, took
+    assert engine.busy() == 1  # tile 1 is still "inside its kernel"
+    release.set()
+    deadline = time.monotonic() + 5
+    while engine.busy() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert stopped == [1] and engine.busy() == 0
+    assert 1 not in written and len(written) < 48  # the rest was cancelled, not run
+    assert not engine.cancelled()  # outside a run
+
+
 # -- a closed stdout -----------------------------------------------------------------------
 
 @pytest.mark.parametrize("args", [

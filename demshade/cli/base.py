@@ -7,9 +7,11 @@ ends the run like Ctrl-C: temporary files are removed and nothing is published.
 """
 
 import contextlib
+import os
 import signal
 import sys
 import threading
+import time
 import traceback
 import warnings
 
@@ -120,7 +122,29 @@ def _ended(what: str, code: int, after: bool = False):
     else:
         said = "no output was written"
     click.echo(f"demshade: {what}; {said}", err=True)
+    _exit_now_if_busy(code)
     sys.exit(code)
+
+
+def _exit_now_if_busy(code: int, wait: float = 0.3):
+    """End the process with ``code`` now if a worker thread is still inside a kernel call.
+
+    The tile and frame pools stop at their next checkpoint, but a Numba call cannot be
+    interrupted and pool threads are not daemons: the interpreter would wait for them at
+    exit, for seconds or minutes, after the line above was printed (and a scheduler would
+    then SIGKILL the run). Everything this run owns is settled by now (temporary files
+    removed, outputs closed, the one line printed), so the signal path only, never the
+    library, ends the process without waiting for them."""
+    from .. import engine
+
+    deadline = time.monotonic() + wait
+    while engine.busy() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    if engine.busy():
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
 
 
 def translate_errors(invoke, ctx):
