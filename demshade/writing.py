@@ -29,7 +29,6 @@ import logging
 import math
 import os
 import re
-import shutil
 import socket
 import stat
 import sys
@@ -70,10 +69,27 @@ def output_profile_like(ds, creation: dict | None = None) -> dict:
     prof["count"] = ds.count
     if ds.count == 3 and ds.dtypes[0] == "uint8":
         prof["photometric"] = "RGB"
-    if not np.issubdtype(ds.dtypes[0], np.floating):
+    if not np.issubdtype(ds.dtypes[0], np.floating) and _our_predictor_fits(creation):
         prof["predictor"] = "2"
     prof.update(creation or {})
     return prof
+
+
+#: the compressions GDAL applies a PREDICTOR to
+_PREDICTOR_COMPRESS = ("LZW", "DEFLATE", "ZSTD")
+
+
+def _our_predictor_fits(user: dict | None) -> bool:
+    """Whether demshade's default PREDICTOR goes with the user's ``--co``: the user's options
+    win, so it is left out when they choose a bit depth (``NBITS``: GDAL predicts only 8,
+    16, 32 and 64 bit samples) or a compression that takes no predictor (JPEG, WEBP,
+    LERC, NONE, ...)."""
+    u = {str(k).lower(): str(v).upper() for k, v in (user or {}).items()}
+    if "predictor" in u:
+        return False  # theirs is used
+    if "nbits" in u:
+        return False
+    return u.get("compress", "DEFLATE") in _PREDICTOR_COMPRESS
 
 
 #: COG defaults: 512 blocks, DEFLATE, overviews by averaging (intensities average well).
@@ -121,7 +137,7 @@ def output_profile(grid: Grid, dtype: str, nodata, creation: dict | None = None)
     prof = {"driver": "GTiff", "width": grid.shape[1], "height": grid.shape[0], "count": 1,
             "dtype": dtype, "crs": grid.crs, "transform": grid.transform, "nodata": nodata}
     prof.update(DEFAULT_CREATION)
-    if not np.issubdtype(dtype, np.floating):
+    if not np.issubdtype(dtype, np.floating) and _our_predictor_fits(creation):
         prof["predictor"] = "2"
     if grid.shape[1] < 256 or grid.shape[0] < 256:
         # GDAL wants tiles no bigger than needed and a multiple of 16
@@ -168,7 +184,9 @@ def guard_outputs(outputs, inputs=(), overwrite: bool = False):
       ``/vsizip/``, ``/vsitar/``, ``/vsigzip/``, a VRT's sources, an external mask),
       by real path and inode, so links and symlinks are caught too;
     - is the same file as another output of the run;
-    - exists (a symlink counts, dangling or not) and ``overwrite`` is false;
+    - exists (a symlink counts, dangling or not) and ``overwrite`` is false; with
+      ``overwrite`` a symlink is written through (:func:`write_target`: its target gets
+      the new content, the link stays), and the checks above apply to that target;
     - is in a folder that does not exist or cannot be written.
     """
     ids = input_identities(inputs)
@@ -193,7 +211,8 @@ def guard_outputs(outputs, inputs=(), overwrite: bool = False):
                               "write a file and copy it there")
         if os.path.isdir(path):
             raise OutputError(f"{path}: is a directory; give an output file name")
-        exists = os.path.lexists(path)
+        exists = os.path.lexists(path)  # a symlink, dangling or not, is an existing output
+        target = write_target(path)  # a symlink is written through, like cp and GDAL do
         st = _stat(path)
         if st is not None and not stat.S_ISREG(st.st_mode):
             raise OutputError(f"{path}: is not a regular file (a device, FIFO or socket); "
@@ -218,7 +237,7 @@ def guard_outputs(outputs, inputs=(), overwrite: bool = False):
             raise OutputError(f"{path}: {why}; {hint}")
         if exists and not overwrite and kind not in _EXISTS_HANDLED:
             raise OutputError(f"{path}: already exists; use --overwrite to replace it")
-        parent = os.path.dirname(os.path.abspath(path))
+        parent = os.path.dirname(os.path.abspath(target))
         if os.path.lexists(parent) and not os.path.isdir(parent):
             raise OutputError(f"{parent}: exists and is not a directory; give "
                               f"{'a frames folder' if kind == 'frame' else 'a folder'}")
@@ -343,9 +362,22 @@ _LIVE: set = set()  # temporary files of this process not yet published or remov
 published: list = []  # every file this process published, in order (``-`` for stdout)
 
 
+def write_target(dst: str) -> str:
+    """The path a write to ``dst`` replaces: ``dst``, or for a symlink the file it points to
+    (resolved, dangling or not), so that the link stays and its target gets the new
+    content, as with ``cp`` and GDAL. :class:`OutputError` for a symlink loop."""
+    if dst == "-" or not os.path.islink(dst):
+        return dst
+    target = os.path.realpath(dst)
+    if os.path.islink(target):  # realpath gives up on a loop
+        raise OutputError(f"{dst}: is a symlink loop; give a file path")
+    return target
+
+
 def _temp_name(dst: str) -> tuple[str, str]:
     if dst == "-":
         return tempfile.gettempdir(), "stdout"
+    dst = write_target(dst)
     return os.path.dirname(os.path.abspath(dst)), os.path.basename(dst)[:120]
 
 
@@ -372,8 +404,25 @@ def discard(path: str | None):
     if not path:
         return
     _LIVE.discard(path)
-    with contextlib.suppress(FileNotFoundError):
-        os.unlink(path)
+    for p in [path, *sidecars(path)]:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(p)
+
+
+#: files GDAL may write beside a GeoTIFF: PAM metadata, world files, masks, overviews
+_SIDECAR_SUFFIXES = (".aux.xml", ".msk", ".ovr", ".rpb", "_rpc.txt")
+_WORLD_EXTS = (".tfw", ".tifw", ".wld")
+
+
+def sidecars(path: str) -> list[str]:
+    """The files beside the temporary file ``path`` that GDAL wrote for it (they carry its
+    unique temporary name, so they are demshade's own)."""
+    if not path or TEMP_MARK not in os.path.basename(path):
+        return []
+    stem = os.path.splitext(path)[0]
+    cands = [path + s for s in _SIDECAR_SUFFIXES] + [stem + e for e in _WORLD_EXTS] + \
+        [stem + e.upper() for e in _WORLD_EXTS]
+    return [c for c in cands if os.path.lexists(c) and c != path]
 
 
 def remove_live_temps():
@@ -431,11 +480,12 @@ def publish(tmp: str, dst: str, overwrite: bool = True):
     """
     _interrupted()
     os.chmod(tmp, 0o666 & ~_umask())
+    target = write_target(dst)  # through a symlink: the link stays, its target is replaced
     if overwrite:
-        os.replace(tmp, dst)
+        os.replace(tmp, target)
     else:
         try:
-            _rename_noreplace(tmp, dst)
+            _rename_noreplace(tmp, target)
         except FileExistsError:
             raise OutputError(f"{dst}: appeared while demshade was working (another run "
                               "writing it?); it was left as it is; use --overwrite to "
@@ -623,24 +673,170 @@ def _sparse(options) -> bool:
     return v.upper() in ("YES", "TRUE", "ON", "1")
 
 
-def _gdal_said(errors, e=None) -> str:
-    return errors[0] if errors else (_first_line(e) if e is not None else "no reason given")
+def _gdal_said(errors, e=None, dst: str | None = None) -> str:
+    text = errors[0] if errors else (_first_line(e) if e is not None else "no reason given")
+    return scrub(text, dst)
+
+
+#: the names of the files demshade writes before publishing: its hidden temporary files
+#: (``.NAME.demshade-HOST-PID-RANDOM.part``) and the dry runs of :func:`check_creation` in
+#: GDAL's memory file system (rasterio's ``/vsimem/UUID/UUID.tif``, ``demshade-check-HEX``)
+_TEMP_NAMES = re.compile(
+    r"(?:/vsimem/)?(?:[^\s'\"():]*/)?(?:"
+    r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}(?:\.[A-Za-z0-9]+)*"
+    r"|demshade-check-[0-9a-f]{32}(?:\.[A-Za-z0-9]+)*"
+    r"|\.[^\s'\"():/]*?\.demshade-[A-Za-z0-9]*-\d+-[A-Za-z0-9_]{8}(?:\.[A-Za-z0-9]+)*)")
+
+
+def scrub(text: str, dst: str | None = None) -> str:
+    """GDAL's message with demshade's own temporary names taken out: a leading ``TEMP: ``
+    is dropped (the one line already names the output) and other mentions become ``dst``
+    (or "the output"), so that no message names a file the user never asked for."""
+    text = re.sub(r"^\s*" + _TEMP_NAMES.pattern + r"\s*:\s*", "", str(text))
+    return _TEMP_NAMES.sub(lambda m: dst or "the output", text)
+
+
+#: COG creation options that reproject or resample the raster onto another grid (GDAL's
+#: COG driver, "Reprojection related creation options"): the output must have the
+#: input's grid exactly, so they are refused before any work
+_GRID_OPTIONS = {
+    "tiling_scheme": "reprojects onto a tiling scheme's grid",
+    "target_srs": "reprojects to another CRS",
+    "res": "resamples to another resolution",
+    "extent": "changes the extent",
+    "aligned_levels": "aligns the grid to a tiling scheme",
+    "zoom_level": "resamples to a tiling scheme's zoom level",
+    "zoom_level_strategy": "resamples to a tiling scheme's zoom level",
+    "add_alpha": "adds an alpha band for a reprojection",
+}
+
+
+def grid_changing_option(cog: dict | None) -> str | None:
+    """The one-line reason a COG creation option would change the output's grid, or None."""
+    for k, v in (cog or {}).items():
+        key = str(k).lower()
+        if key not in _GRID_OPTIONS:
+            continue
+        if key == "tiling_scheme" and str(v).strip().upper() in ("", "CUSTOM"):
+            continue  # the default: the source's own grid
+        if key == "add_alpha" and str(v).strip().upper() in ("NO", "FALSE", "OFF", "0"):
+            continue
+        return (f"--co {key.upper()}={v} {_GRID_OPTIONS[key]}, and demshade's output has the "
+                "input's grid exactly; drop it (reproject the result afterwards with gdalwarp)")
+    return None
+
+
+def _nbits_problem(prof: dict, cog: dict | None) -> str | None:
+    """uint8 outputs use every bit (0..254 and 255 for nodata): fewer bits would wrap values."""
+    if str(prof.get("dtype")) != "uint8":
+        return None
+    for opts in (prof, cog or {}):
+        v = {str(k).lower(): v for k, v in opts.items()}.get("nbits")
+        if v is None:
+            continue
+        try:
+            n = int(str(v).strip())
+        except ValueError:
+            return None  # GDAL's own refusal says it
+        if n < 8:
+            return (f"--co NBITS={v} keeps {n} of the 8 bits of each uint8 value (intensities "
+                    "0..254, 255 for nodata), which would change them; drop NBITS")
+    return None
+
+
+def _sidecar_option(prof: dict, cog: dict | None) -> str | None:
+    """A creation option that makes GDAL write a file beside the output (a world file;
+    a TIFF profile that moves metadata to ``.aux.xml``): only the one file is published."""
+    for opts in (prof, cog or {}):
+        for k, v in opts.items():
+            key, val = str(k).lower(), str(v).strip().upper()
+            if key in ("tfw", "worldfile", "rpb", "rpctxt") and \
+                    val not in ("NO", "FALSE", "OFF", "0"):
+                return (f"--co {key.upper()}={v} writes a sidecar file beside the output; "
+                        "demshade writes one self-contained GeoTIFF (the georeferencing is in "
+                        "it): drop that --co")
+            if key == "profile" and val != "GDALGEOTIFF":
+                return (f"--co PROFILE={v} leaves the georeferencing or nodata out of the "
+                        "GeoTIFF (GDAL moves them to a sidecar file demshade does not "
+                        "publish): drop it")
+    return None
+
+
+def georef_of(path: str):
+    """``(crs, transform, (height, width), files)`` of a written GeoTIFF as a reader of
+    that one file sees it (sidecar files ignored), and the files GDAL says it has."""
+    with rasterio.Env(GDAL_PAM_ENABLED="NO"), rasterio.open(path) as ds:
+        files = list(ds.files or ())
+        return ds.crs, ds.transform, (ds.height, ds.width), files
+
+
+def grid_mismatch(path: str, crs, transform, shape) -> str | None:
+    """What differs between the written file ``path`` and the grid it must have, or None."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # NotGeoreferencedWarning: reported below
+        got_crs, got_t, got_shape, _ = georef_of(path)
+    if (got_crs is None) != (crs is None) or (crs is not None and got_crs != crs):
+        return f"its CRS is {_crs_name(got_crs)}, not {_crs_name(crs)}"
+    if tuple(got_shape) != tuple(shape):
+        return f"it is {got_shape[1]} x {got_shape[0]} cells, not {shape[1]} x {shape[0]}"
+    want = tuple(transform)[:6] if transform is not None else None
+    if want is not None and any(abs(a - b) > 1e-9 * max(1.0, abs(b))
+                                for a, b in zip(tuple(got_t)[:6], want, strict=True)):
+        return f"its geotransform is {tuple(got_t)[:6]}, not {want}"
+    return None
+
+
+def _crs_name(crs) -> str:
+    if crs is None:
+        return "none"
+    try:
+        epsg = crs.to_epsg()
+    except Exception:  # noqa: BLE001 - a CRS without an EPSG code
+        epsg = None
+    return f"EPSG:{epsg}" if epsg else "a custom CRS"
+
+
+def _probe_checks(name: str, prof: dict) -> str | None:
+    """After the dry run wrote ``name``: its grid as intended, and one file only."""
+    bad = grid_mismatch(name, prof.get("crs"), prof.get("transform"),
+                        (prof["height"], prof["width"]))
+    if bad:
+        return f"the creation options change the output's grid: {bad}"
+    with rasterio.open(name) as ds:  # sidecars (.aux.xml, .tfw) are seen with PAM on
+        extra = [f for f in (ds.files or ()) if f != name]
+    if extra:
+        return ("the creation options make GDAL write a sidecar file beside the output "
+                f"({os.path.splitext(extra[0])[1] or extra[0]}); demshade writes one "
+                "self-contained file: drop that --co (e.g. TFW, PROFILE)")
+    return None
 
 
 def check_creation(profile: dict, cog: dict | None = None, dst: str = "output"):
     """Refuse, before any work, creation options GDAL cannot write with this dtype and
-    band count: a small dry run in GDAL's memory file system, written, closed and
-    (``cog``: COG options) copied to a COG, with GDAL errors captured. ``--co
-    COMPRESS=JPEG`` on float32, ``--cog --co BLOCKSIZE=7`` and the like fail here."""
+    band count, or that would change the output's grid or CRS (COG reprojection options:
+    :data:`_GRID_OPTIONS`), wrap uint8 values (``NBITS`` < 8) or write sidecar files.
+
+    A small dry run in GDAL's memory file system, written, closed and (``cog``: COG
+    options) copied to a COG, with GDAL errors captured; the result is read back and its
+    grid compared with the intended one. ``--co COMPRESS=JPEG`` on float32, ``--cog --co
+    BLOCKSIZE=7`` and the like fail here. Messages name ``dst``, never the dry run's
+    files."""
     from rasterio.io import MemoryFile
     from rasterio.shutil import copy as rio_copy
     from rasterio.shutil import delete as rio_delete
 
+    why = grid_changing_option(cog) or _nbits_problem(profile, cog) or \
+        _sidecar_option(profile, cog)
+    if why:
+        raise OutputError(f"{dst}: {why}")
     prof = dict(profile)
     prof["width"] = max(1, min(int(prof.get("width", 64)), 64))
     prof["height"] = max(1, min(int(prof.get("height", 64)), 64))
     data = np.zeros((prof.get("count", 1), prof["height"], prof["width"]), dtype=prof["dtype"])
     where = "the COG driver" if cog is not None else "GDAL"
+    changed = None
     try:
         with gdal_errors() as errors, gdal_complaints() as said, \
                 rasterio.Env(GDAL_NUM_THREADS="1"), MemoryFile(ext=".tif") as mem:
@@ -649,30 +845,38 @@ def check_creation(profile: dict, cog: dict | None = None, dst: str = "output"):
                     ds.write(data)
                 if not said and not errors and missing_blocks(mem.name, _sparse(prof)):
                     errors.append("the blocks could not be written")
-                if cog is not None and not said and not errors:
+                if not said and not errors:
+                    changed = _probe_checks(mem.name, prof)
+                if cog is not None and not said and not errors and not changed:
                     name = f"/vsimem/demshade-check-{uuid.uuid4().hex}.tif"
                     try:
                         rio_copy(mem.name, name, driver="COG", **_cog_options(cog, prof["dtype"]))
                         if not said and not errors and missing_blocks(name, _sparse(cog)):
                             errors.append("the blocks could not be written")
+                        if not said and not errors:
+                            changed = _probe_checks(name, prof)
                     finally:
                         with contextlib.suppress(Exception):
                             rio_delete(name)
             except (*GDAL_FAILURES, ValueError, TypeError) as e:
                 errors.append(_gdal_said(errors, e))
     except (*GDAL_FAILURES, OSError) as e:  # the memory file itself
-        raise OutputError(f"{dst}: cannot prepare the output ({_first_line(e)})") from None
+        raise OutputError(f"{dst}: cannot prepare the output ({scrub(_first_line(e), dst)})") \
+            from None
     if said:
-        raise OutputError(f"{dst}: {where} refused a creation option ({said[0]}); fix or drop "
-                          "that --co")
+        raise OutputError(f"{dst}: {where} refused a creation option ({scrub(said[0], dst)}); "
+                          "fix or drop that --co")
     if errors:
         raise OutputError(f"{dst}: {where} cannot write a {prof['dtype']} output with these "
-                          f"creation options ({errors[0]}); fix or drop the --co")
+                          f"creation options ({scrub(errors[0], dst)}); fix or drop the --co")
+    if changed:
+        raise OutputError(f"{dst}: {changed}")
 
 
 def _cog_options(options: dict, dtype: str) -> dict:
     opts = dict(COG_DEFAULTS)
-    opts["predictor"] = "FLOATING_POINT" if str(dtype).startswith("float") else "YES"
+    if _our_predictor_fits(options):
+        opts["predictor"] = "FLOATING_POINT" if str(dtype).startswith("float") else "YES"
     opts.update({k.lower(): v for k, v in (options or {}).items()})
     return opts
 
@@ -688,18 +892,18 @@ def to_cog(tmp: str, options: dict, dtype: str, dst: str = "output") -> str:
         with gdal_errors() as errors, gdal_complaints() as said:
             rio_copy(tmp, out, driver="COG", **_cog_options(options, dtype))
         if said:
-            raise OutputError(f"{dst}: GDAL's COG driver refused a creation option ({said[0]}); "
-                              "fix or drop that --co")
+            raise OutputError(f"{dst}: GDAL's COG driver refused a creation option "
+                              f"({scrub(said[0], dst)}); fix or drop that --co")
         if errors:
-            raise OutputError(f"{dst}: GDAL failed writing the COG ({errors[0]}); check --co "
-                              "options and free space")
+            raise OutputError(f"{dst}: GDAL failed writing the COG ({scrub(errors[0], dst)}); "
+                              "check --co options and free space")
         if missing_blocks(out, _sparse(options)):
             raise OutputError(f"{dst}: GDAL left blocks of the COG unwritten (see its messages "
                               "above); check --co options")
     except (*GDAL_FAILURES, ValueError) as e:
         discard(out)
-        raise OutputError(f"{dst}: cannot write the COG ({_first_line(e)}); check --co "
-                          "options") from None
+        raise OutputError(f"{dst}: cannot write the COG ({scrub(_first_line(e), dst)}); check "
+                          "--co options") from None
     except BaseException:
         discard(out)
         raise
@@ -733,22 +937,77 @@ def mute_stdout():
         os.close(fd)
 
 
-def to_stdout(tmp: str):
-    """Copy a finished file to stdout (the whole file or nothing reaches the pipe) and remove it."""
+def _stdout_fd():
+    """stdout's file descriptor, or None (a test runner's capture, no stdout)."""
+    try:
+        return sys.stdout.fileno()
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def write_stdout(data: bytes):
+    """Write all of ``data`` to stdout, or raise ``OSError``.
+
+    A buffered ``write`` does not always say when it fell short: Python ignores SIGPIPE,
+    and when the reader of a pipe closes it while a write larger than the pipe's buffer
+    waits, the kernel returns the part written and ``BufferedWriter.write`` reports only
+    that count, no error (a closed pipe would pass for success). So the bytes go to the
+    file descriptor in a loop that checks every count; the next write after the reader
+    left raises ``BrokenPipeError``.
+    """
+    view = memoryview(data)
+    fd = _stdout_fd()
+    if fd is None:
+        buf = getattr(sys.stdout, "buffer", None)
+        while view:
+            n = buf.write(view) if buf is not None else None
+            if not n:
+                raise OSError(errno.EIO, "stdout took no more bytes")
+            view = view[n:]
+        if buf is not None:
+            buf.flush()
+        return
+    sys.stdout.flush()  # anything written before through Python's buffers goes first
+    while view:
+        try:
+            n = os.write(fd, view)
+        except BlockingIOError:  # a non-blocking stdout: wait until it takes more
+            import select
+            select.select([], [fd], [])
+            continue
+        except InterruptedError:
+            continue
+        if n <= 0:
+            raise OSError(errno.EIO, "stdout took no more bytes")
+        view = view[n:]
+
+
+def stdout_failed(e: OSError, what: str) -> OutputError:
+    """The one line for a write to stdout that failed (and stdout muted, so that Python's
+    flush at exit prints nothing more)."""
+    mute_stdout()
+    if isinstance(e, BrokenPipeError) or e.errno == errno.EPIPE:
+        why = "the reader closed the pipe"
+    else:
+        why = "stdout is closed or cannot take it"
+    return OutputError(f"-: cannot write {what} to stdout ({e.strerror or e}); {why}")
+
+
+def to_stdout(tmp: str, what: str = "the raster"):
+    """Copy a finished file to stdout (the whole file or nothing reaches the pipe) and remove
+    it. A reader that closes the pipe part way is an :class:`OutputError` (exit 1)."""
     try:
         problem = stdout_problem()
         if problem:
-            raise OutputError(f"-: cannot write the output: {problem}; redirect stdout to a "
+            raise OutputError(f"-: cannot write {what}: {problem}; redirect stdout to a "
                               "file or give -o PATH")
         try:
             with open(tmp, "rb") as fh:
-                shutil.copyfileobj(fh, sys.stdout.buffer, 1 << 20)
-            sys.stdout.buffer.flush()
+                while chunk := fh.read(1 << 20):
+                    write_stdout(chunk)
             published.append("-")
         except OSError as e:
-            mute_stdout()
-            raise OutputError(f"-: cannot write the output to stdout ({e.strerror or e}); "
-                              "the reader closed it or stdout is closed") from None
+            raise stdout_failed(e, what) from None
     finally:
         discard(tmp)
 
@@ -807,14 +1066,14 @@ class AtomicRaster:
                     self.ds = rasterio.open(self.tmp, "w", **self.profile)
             except (*GDAL_FAILURES, ValueError, TypeError) as e:
                 raise OutputError(f"{self.dst}: cannot create the output "
-                                  f"({_gdal_said(self.errors, e)}); check --co options and free "
-                                  "space") from None
+                                  f"({_gdal_said(self.errors, e, self.dst)}); check --co options "
+                                  "and free space") from None
             if said:
-                raise OutputError(f"{self.dst}: GDAL refused a creation option ({said[0]}); fix "
-                                  "or drop that --co")
+                raise OutputError(f"{self.dst}: GDAL refused a creation option "
+                                  f"({scrub(said[0], self.dst)}); fix or drop that --co")
             if self.errors:
                 raise OutputError(f"{self.dst}: GDAL cannot create the output "
-                                  f"({self.errors[0]}); check --co options")
+                                  f"({scrub(self.errors[0], self.dst)}); check --co options")
             if self.colorinterp is not None:
                 self.ds.colorinterp = self.colorinterp
             if self.tags:
@@ -825,8 +1084,24 @@ class AtomicRaster:
         return self
 
     def _failed(self, e) -> OutputError:
-        return OutputError(f"{self.dst}: writing failed ({_gdal_said(self.errors, e)}); check "
-                           "free space, permissions and --co options")
+        return OutputError(f"{self.dst}: writing failed ({_gdal_said(self.errors, e, self.dst)}); "
+                           "check free space, permissions and --co options")
+
+    def _check_written(self):
+        """The safety net before publishing: the finished file has the intended CRS,
+        geotransform and shape (whatever creation option or driver changed them), and
+        GDAL wrote no file beside it."""
+        p = self.profile
+        bad = grid_mismatch(self.tmp, p.get("crs"), p.get("transform"),
+                            (int(p["height"]), int(p["width"])))
+        if bad:
+            raise OutputError(f"{self.dst}: the written raster does not have the input's grid "
+                              f"({bad}); nothing was published: drop the --co that changes it")
+        extra = sidecars(self.tmp)
+        if extra:
+            raise OutputError(f"{self.dst}: GDAL wrote a sidecar file beside the output "
+                              f"({os.path.splitext(extra[0])[1]}); nothing was published: drop "
+                              "the --co that asks for it")
 
     def write_bands(self, window, data: np.ndarray, mask: np.ndarray | None = None):
         """Write all bands ``data[band, rows, cols]`` of one window, and a dataset mask
@@ -871,12 +1146,14 @@ class AtomicRaster:
                 self.ds = None
                 if self.errors:
                     raise OutputError(f"{self.dst}: GDAL failed while writing "
-                                      f"({self.errors[0]}); check --co options and free space")
+                                      f"({scrub(self.errors[0], self.dst)}); check --co options "
+                                      "and free space")
                 if missing_blocks(self.tmp, _sparse(self.profile)):
                     raise OutputError(f"{self.dst}: GDAL left blocks of the output unwritten "
                                       "(see its messages above); check --co options")
                 if self.cog is not None:
                     self.tmp = to_cog(self.tmp, self.cog, self.profile["dtype"], self.dst)
+                self._check_written()
                 _interrupted()
                 if self.dst == "-":
                     to_stdout(self.tmp)

@@ -200,16 +200,14 @@ def require_stdout(what: str = "the output"):
 def echo_out(text: str, what: str = "the result"):
     """``text`` on stdout, flushed; a closed stdout or pipe is an :class:`OutputError`
     (one line, exit 1), never a lost result with exit 0."""
-    from ..writing import mute_stdout
+    from ..writing import stdout_failed, write_stdout
 
     require_stdout(what)
     try:
-        click.echo(text)
-        sys.stdout.flush()
+        write_stdout((text + "\n").encode(getattr(sys.stdout, "encoding", None) or "utf-8",
+                                          "replace"))
     except OSError as e:
-        mute_stdout()
-        raise OutputError(f"-: cannot write {what} to stdout ({e.strerror or e}); the reader "
-                          "closed it or stdout is closed") from None
+        raise stdout_failed(e, what) from None
 
 
 class Command(click.Command):

@@ -111,8 +111,21 @@ def emit_json(report, inputs: dict):
            "halo": dict(zip(("top", "bottom", "left", "right"), report.halo_max, strict=True)),
            "reach_m": report.reach_m, "sun": report.sun, "notes": report.notes,
            "seconds": round(report.seconds, 4), "output": report.output}
+    from .. import writing
+    from ..errors import OutputError
     from .base import echo_out
-    echo_out(json.dumps(clean(doc), default=str), "the JSON summary")
+    try:
+        echo_out(json.dumps(clean(doc), default=str), "the JSON summary")
+    except OutputError as e:
+        # stdout failed after the raster was written (>/dev/full, a closed pipe: a closed
+        # stdout, >&-, is refused before any work): exit 1, and the line says what is kept
+        outs = report.output if isinstance(report.output, (list, tuple)) else [report.output]
+        done = [o for o in outs if o is not None and o != "-" and o in writing.published]
+        if not done:
+            raise
+        why = str(e).removeprefix("-: ")
+        raise OutputError(f"{done[0]}{' and the other outputs' if len(done) > 1 else ''}: "
+                          f"written, but {why}") from None
 
 cog_opt = click.option("--cog", is_flag=True,
                        help="Write a Cloud Optimized GeoTIFF with overviews (GDAL's COG driver; "
