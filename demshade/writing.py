@@ -16,6 +16,13 @@ Every file demshade writes goes through here:
 - GDAL errors while creating, writing, closing or copying to a COG are failures
   (:func:`gdal_errors`), and a GeoTIFF whose blocks GDAL did not write is refused
   (GDAL's compression threads report failures only on stderr).
+- Creation options that would change the grid (COG reprojection options), wrap uint8
+  values (``NBITS`` < 8) or write sidecar files are refused before any work
+  (:func:`check_creation`), and every finished raster is read back before it is
+  published: its CRS, geotransform and shape must be the intended ones.
+- A symlinked output is written through (:func:`write_target`); stdout gets every byte
+  or the run fails (:func:`write_stdout`); messages never name temporary files
+  (:func:`scrub`).
 
 No function here installs signal handlers or prints.
 """
@@ -359,6 +366,8 @@ def _interrupted():
 TEMP_MARK = ".demshade-"
 _HOST = re.sub(r"[^A-Za-z0-9]", "", socket.gethostname())[:24] or "host"
 _LIVE: set = set()  # temporary files of this process not yet published or removed
+_LIVE_LOCK = threading.Lock()
+_SEALED: list = []  # set by seal_temps: no new temporary file from then on
 published: list = []  # every file this process published, in order (``-`` for stdout)
 
 
@@ -388,14 +397,18 @@ def new_temp(dst: str, suffix: str = ".part") -> str:
     if not os.path.isdir(parent):
         raise OutputError(f"{dst}: the directory {parent} does not exist; create it first")
     sweep_stale(dst)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{name}{TEMP_MARK}{_HOST}-{os.getpid()}-",
-                                   suffix=suffix, dir=parent)
-    except OSError as e:
-        raise OutputError(f"{dst}: cannot write in {parent} ({e.strerror}); choose a writable "
-                          "location") from None
-    os.close(fd)
-    _LIVE.add(tmp)
+    with _LIVE_LOCK:  # never a new one once :func:`seal_temps` ran (the process is ending)
+        if _SEALED:
+            from .engine import Cancelled
+            raise Cancelled
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}{TEMP_MARK}{_HOST}-{os.getpid()}-",
+                                       suffix=suffix, dir=parent)
+        except OSError as e:
+            raise OutputError(f"{dst}: cannot write in {parent} ({e.strerror}); choose a "
+                              "writable location") from None
+        os.close(fd)
+        _LIVE.add(tmp)
     return tmp
 
 
@@ -430,6 +443,14 @@ def remove_live_temps():
     signal ends a run, in case a writer had no chance to clean up)."""
     for path in list(_LIVE):
         discard(path)
+
+
+def seal_temps():
+    """:func:`remove_live_temps`, and no new temporary file from then on: for a process
+    about to end while a worker thread still runs (the CLI's signal path)."""
+    with _LIVE_LOCK:
+        _SEALED.append(True)
+        remove_live_temps()
 
 
 def sweep_stale(dst: str) -> list[str]:
@@ -1099,9 +1120,11 @@ class AtomicRaster:
                               f"({bad}); nothing was published: drop the --co that changes it")
         extra = sidecars(self.tmp)
         if extra:
+            kind = extra[0][len(self.tmp):] if extra[0].startswith(self.tmp) else \
+                os.path.splitext(extra[0])[1]
             raise OutputError(f"{self.dst}: GDAL wrote a sidecar file beside the output "
-                              f"({os.path.splitext(extra[0])[1]}); nothing was published: drop "
-                              "the --co that asks for it")
+                              f"({kind}) that demshade would not publish; nothing was "
+                              "published: drop the --co that asks for it")
 
     def write_bands(self, window, data: np.ndarray, mask: np.ndarray | None = None):
         """Write all bands ``data[band, rows, cols]`` of one window, and a dataset mask
