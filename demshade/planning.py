@@ -276,8 +276,9 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
     model's tables (per-azimuth geometry, ray tables).
     Time per cell (2 cores, bench/speed.py and the real DEMs of
     bench/accuracy.py): sweep ``30 + 105 * passes`` ns per read cell and
-    azimuth (recalibrated after the sweep began sampling each patch's interior peak); the bounded exact trace on uniform grids ``30 + 0.13 * reach`` ns per
-    core cell plus 10 ns per read cell, the plain one ``40 + 3.6 * mean reach`` ns
+    azimuth (recalibrated after the sweep began sampling each patch's interior peak);
+    the bounded exact trace on uniform grids ``30 + 0.13 * reach`` ns per core cell
+    plus 10 ns per read cell, the plain one ``40 + 3.6 * mean reach`` ns
     (half that bounded, on grids whose cell size changes with the row), with the
     reach in cells; march 5.4 ns per step (and per ray
     for the reference); local 20 ns plus 10 per ray. An estimate: terrain and hardware change
