@@ -144,19 +144,38 @@ def run_pool(jobs: Sequence, fn: Callable, workers: int, on_done: Callable | Non
     pool.shutdown(wait=True)
 
 
+#: the longest the caller waits for a read or write already under way when a run is
+#: cancelled (they always end, unlike a kernel call, and the caller closes the files next)
+IO_WAIT = 10.0
+
+
 def _cancel(scope, pool, futures, grace, lock):
+    """Mark the run cancelled, wait for any read or write under way (``lock``), then at
+    most until ``grace`` has passed for the jobs still running. A second Ctrl-C or signal
+    meanwhile does not cut this short (the first one's exception is re-raised anyway)."""
     deadline = time.monotonic() + grace
-    if lock is not None:
-        got = lock.acquire(timeout=grace)  # no job is reading or writing ...
-        scope.cancel()  # ... and none will again
-        if got:
-            lock.release()
-    else:
-        scope.cancel()
+    scope.cancel()  # jobs check it under the lock, and between kernel calls
     pool.shutdown(wait=False, cancel_futures=True)
+    if lock is not None:
+        io_deadline = time.monotonic() + max(grace, IO_WAIT)
+        got = _patiently(lambda t: lock.acquire(timeout=t), io_deadline)
+        if got:
+            lock.release()  # from here on no job reads or writes
     running = [f for f in futures if not f.done()]
     if running:
-        wait(running, timeout=max(0.0, deadline - time.monotonic()))
+        _patiently(lambda t: not wait(running, timeout=t).not_done, deadline)
+
+
+def _patiently(step, deadline):
+    """``step(seconds_left)`` until it is true or ``deadline`` passes; KeyboardInterrupt
+    (a further signal) only restarts the step."""
+    while True:
+        left = max(0.0, deadline - time.monotonic())
+        try:
+            return step(left)
+        except KeyboardInterrupt:
+            if left == 0.0:
+                return False
 
 
 def default_workers() -> int:
@@ -236,6 +255,7 @@ def run_tiles_dask(tiles: Sequence[Tile], reader: Callable, compute: Callable, w
     for _ in range(min(in_flight, len(queue))):
         submit()
     done = 0
+    scope = CancelScope(_SCOPE.get())
     pending = as_completed(list(futures))
     try:
         for fut in pending:
@@ -247,9 +267,21 @@ def run_tiles_dask(tiles: Sequence[Tile], reader: Callable, compute: Callable, w
             if queue:
                 submit()
                 pending.add(list(futures)[-1])
+            if scope.parent is not None and scope.parent.cancelled():
+                raise Cancelled
     except BaseException:
-        client.cancel(list(futures))
+        scope.cancel()
+        # the tasks are told to stop, waiting at most the grace period for the scheduler (a
+        # task inside a kernel call ends on its worker, its result is dropped)
+        t = threading.Thread(target=_quietly, args=(client.cancel, list(futures)), daemon=True)
+        t.start()
+        _patiently(lambda left: t.join(left) or not t.is_alive(), time.monotonic() + GRACE)
         raise
+
+
+def _quietly(fn, *args):
+    with contextlib.suppress(Exception):
+        fn(*args)
 
 
 class DaskRunner:

@@ -418,24 +418,32 @@ def test_sigterm_and_sighup_clean_up_like_ctrl_c(slow_dem, tmp_path, sig, code, 
 def long_kernel_dem(tmp_path_factory):
     """One tile whose every march horizon pass is one kernel call of seconds."""
     d = tmp_path_factory.mktemp("long")
-    return write_tif(d / "dem.tif", rough_terrain(520, 520, seed=5, relief=600).astype("float32"))
+    return write_tif(d / "dem.tif", rough_terrain(700, 700, seed=5, relief=600).astype("float32"))
 
 
-@pytest.mark.parametrize("sig,code,text", [(signal.SIGTERM, 143, "terminated"),
-                                           (signal.SIGINT, 130, "interrupted")],
-                         ids=["TERM", "INT"])
+@pytest.mark.parametrize("cmd,sig,code,text", [
+    ("sky", signal.SIGTERM, 143, "terminated"), ("sky", signal.SIGINT, 130, "interrupted"),
+    ("animate", signal.SIGTERM, 143, "terminated")], ids=["sky TERM", "sky INT", "animate TERM"])
 def test_a_signal_ends_a_run_whose_worker_is_inside_a_long_kernel_call(long_kernel_dem, tmp_path,
-                                                                       sig, code, text):
-    # sky --method march runs one uninterruptible kernel call per direction in a worker
-    # thread: the run must not wait for it (nor for the other directions) after the signal
+                                                                       cmd, sig, code, text):
+    # sky --method march runs one uninterruptible kernel call of seconds per direction in a
+    # worker thread, and animate's passes one per frame in frame threads: the run must not
+    # wait for them (nor for the other directions or frames) after the signal
     out_dir = tmp_path / "out"
     tmpdir = tmp_path / "tmp"
     out_dir.mkdir()
     tmpdir.mkdir()
     env = dict(os.environ, TMPDIR=str(tmpdir))
-    args = ["sky", long_kernel_dem, "-o", str(out_dir / "s.tif"), "-n", "32", "--method",
-            "march", "--tile-size", "520", "-j", "2"]
-    proc = _run_until_part(args, out_dir, env)
+    if cmd == "sky":
+        args = ["sky", long_kernel_dem, "-o", str(out_dir / "s.tif"), "-n", "32", "--method",
+                "march", "--tile-size", "700", "-j", "2"]
+        where = out_dir
+    else:
+        args = ["animate", long_kernel_dem, "-o", str(out_dir / "f"), "--frames", "2",
+                "--altitude", "1", "--method", "march", "-r", "16", "-j", "2"]
+        where = out_dir / "f"
+        where.mkdir()
+    proc = _run_until_part(args, where, env)
     assert proc.poll() is None, proc.communicate()
     time.sleep(0.3)  # well inside the first horizon pass
     t0 = time.monotonic()
@@ -446,7 +454,7 @@ def test_a_signal_ends_a_run_whose_worker_is_inside_a_long_kernel_call(long_kern
     assert took < 4, took  # not the remaining passes (each seconds long)
     lines = stderr.decode().strip().splitlines()
     assert len(lines) == 1 and text in lines[0] and "no output" in lines[0], lines
-    assert os.listdir(out_dir) == [] and os.listdir(tmpdir) == []
+    assert os.listdir(where) == [] and os.listdir(tmpdir) == []
 
 
 def test_a_failed_tile_cancels_the_run_without_waiting_for_busy_workers():

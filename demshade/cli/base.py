@@ -135,12 +135,13 @@ def _exit_now_if_busy(code: int, wait: float = 0.3):
     then SIGKILL the run). Everything this run owns is settled by now (temporary files
     removed, outputs closed, the one line printed), so the signal path only, never the
     library, ends the process without waiting for them."""
-    from .. import engine
+    from .. import engine, writing
 
     deadline = time.monotonic() + wait
     while engine.busy() and time.monotonic() < deadline:
         time.sleep(0.02)
     if engine.busy():
+        writing.seal_temps()  # a worker that goes on can make no new temporary file
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(Exception):
                 stream.flush()
