@@ -4,6 +4,13 @@ The kernels release the GIL (``nogil=True``), so plain threads shade tiles
 in parallel with no copies between processes. Reading and writing go through
 callbacks guarded by one lock (GDAL datasets are not thread-safe); progress
 is reported through a callback, never printed here.
+
+A failure, Ctrl-C or a signal cancels a run cooperatively: the calling thread only
+waits (so it gets the signal's exception at once), sets the run's :class:`CancelScope`,
+and re-raises within :data:`GRACE` seconds; per-tile models call :func:`checkpoint`
+between kernel calls (a Numba call cannot be interrupted), and no tile reads or writes
+after the cancel. The library never ends the process; the CLI does, on a signal, when a
+worker is still inside a kernel call (:func:`busy`).
 """
 
 from __future__ import annotations
