@@ -140,7 +140,7 @@ class ShadowModel:
     def __post_init__(self):
         # parameters are validated once, for users, by ``api.resolve_options``
         self.lights = [x if isinstance(x, Light) else Light(x) for x in self.lights]
-        self.groups, lows, needed = [], [], []
+        self.groups, lows, needed, tan_lows = [], [], [], []
         # analytic discs wide in azimuth (high suns): columns with their own horizons
         self._columns = {}
         for light in self.lights:
@@ -162,13 +162,20 @@ class ShadowModel:
             self.groups.append(groups)
             lows.append(low)
             needed.append(azs)
+            if low is not None:
+                # the floor that proofs and traces settle cells at: for counted rays the very
+                # tangent the rays are counted with (math.tan and np.tan can differ by one
+                # unit in the last place, which left a plain dark under its lowest ray)
+                tans = [float(np.min(g.tan_alt)) for g in groups or () if g.tan_alt.size]
+                tan_lows.append(min(tans) if tans and self.method != "local"
+                                else math.tan(math.radians(low)))
         self._needed = needed
         lit = [low for low in lows if low is not None]
         self._lit = [low is not None for low in lows]
         self.dark = not lit
         if self.horizon_floor is not None:
-            lit = [self.horizon_floor]
-        self.tan_low = math.tan(math.radians(min(lit))) if lit else math.inf
+            tan_lows = [math.tan(math.radians(self.horizon_floor))]
+        self.tan_low = min(tan_lows) if tan_lows else math.inf
         self.azimuths = sorted({az for azs in needed for az in azs})
         # per azimuth, the highest horizon that still matters: above it every light that
         # needs this azimuth is hidden, so traces may stop there (the sky needs them all)

@@ -302,3 +302,24 @@ def test_bounded_and_plain_traces_agree_on_the_two_dimensional_disc():
             shader.BOUNDED = True
         np.testing.assert_array_equal(bounded, plain)
         assert np.nanmin(bounded) < 0.99
+
+
+# -- a plain is lit under every sun whose rays are all above it -----------------------------
+PLAIN_SUNS = [(58.946995603140444, 2.279716641421472), (307.19, 7.87),
+              (135.6885369446513, 75.81509731022676), (84.20368150640344, 88.76632569476998)]
+
+
+@pytest.mark.parametrize("rays", [1, 3, 10])
+def test_a_plain_is_fully_lit_at_any_sun(rays):
+    """The floor proofs settle cells at must be the very tangent the lowest ray is counted
+    with: math.tan and np.tan differ by one ulp at some altitudes (2.2797... deg), and a plain
+    came out dark (0 with one ray, 0.9 with ten) under such suns, in the oracle too."""
+    rng = np.random.default_rng(12)
+    suns = PLAIN_SUNS + [(float(a), float(e)) for a, e in
+                         zip(rng.uniform(0, 360, 150), rng.uniform(0.6, 89.9, 150))]
+    z = np.zeros((3, 3))
+    for az, alt in suns:
+        for diameter in (0.0, 0.533):
+            s = demshade.shade(z, cellsize=(1.0, 1.0), azimuth=az, altitude=alt, rays=rays,
+                               sun_diameter=diameter, workers=1)
+            assert s.min() == 1.0, (az, alt, rays, diameter, s.min())
