@@ -307,6 +307,10 @@ class Sun:
         if hw <= DISC_2D_STRETCH * r:
             return None
         m = max(DISC_2D_MIN, math.ceil(2.0 * math.degrees(hw) / DISC_2D_STEP))
+        if not full:
+            # an odd number of columns: one node on the sun's own azimuth, which serves
+            # the centre ray (one ray, or a point-like disc, falls where the sun is)
+            m += 1 - m % 2
         d = -hw + (np.arange(m) + 0.5) * (2.0 * hw / m)
         if full:
             # the whole circle of azimuths: nodes fixed in azimuth, so that a sun at the

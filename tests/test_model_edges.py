@@ -323,3 +323,21 @@ def test_a_plain_is_fully_lit_at_any_sun(rays):
             s = demshade.shade(z, cellsize=(1.0, 1.0), azimuth=az, altitude=alt, rays=rays,
                                sun_diameter=diameter, workers=1)
             assert s.min() == 1.0, (az, alt, rays, diameter, s.min())
+
+
+@pytest.mark.parametrize("az", [0.0, 90.0, 90.0 + 1e-9, 180.0, 270.0])
+@pytest.mark.parametrize("alt", [76.0, 89.0])
+def test_one_ray_of_a_high_sun_is_the_suns_own_direction(az, alt):
+    """Above the 2-D disc switch the single ray (the disc's centre) must still be cast at the
+    sun's own azimuth: an odd number of columns puts one on it. It fell on a column about
+    2 degrees off at altitude 89, shortening a tower's shadow from 7 cells to 5."""
+    n, i0 = 41, 20
+    h = 7.5 * 10.0 * math.tan(math.radians(alt))  # a shadow ending half-way into cell 8
+    z = np.zeros((n, n))
+    z[i0, i0] = h
+    s = demshade.shade(z, cellsize=(10.0, 10.0), azimuth=az, altitude=alt, rays=1)
+    # the shadow points away from the sun; rows grow southward, columns eastward
+    dr = round(math.cos(math.radians(az)))
+    dc = -round(math.sin(math.radians(az)))
+    dark = [bool(s[i0 + k * dr, i0 + k * dc] == 0.0) for k in range(1, 12)]
+    assert dark == [True] * 7 + [False] * 4, (az, alt, dark)
