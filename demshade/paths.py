@@ -98,12 +98,14 @@ class SweepGeometry:
     distance (metres) from row 0 along the line. When ``per_line`` is true
     (east-west sun over a geographic grid) the distance of a step depends on
     the line's latitude: ``ell[p]`` is the step length at oriented column
-    ``p`` and ``D`` is unused. ``stray`` bounds how far (cells) any path of the
-    path model strays from its line over the raster: 0 where the lines are the
-    paths (uniform grids; north-south lines on any grid), positive for east-west
-    lines on grids whose cell size changes with the row (straight lines, curved
-    paths). The sweep's guarantees (samples on the cell's own path, never a
-    horizon that is not there) need ``stray <= STRAY_TOL`` (:attr:`exact`).
+    ``p`` and ``D`` is unused; a cell measures its horizon with its own column's
+    steps (a line shifted between two rows walks with one row's steps only).
+    ``stray`` bounds how far (cells) any path of the path model strays from its
+    line over the raster: 0 where the lines are the paths (uniform grids;
+    north-south lines on any grid), positive for east-west lines on grids whose
+    cell size changes with the row (straight lines, curved paths). The sweep's
+    guarantees (samples on the cell's own path, never a horizon that is not
+    there) need ``stray <= STRAY_TOL`` (:attr:`exact`).
     """
 
     transpose: bool

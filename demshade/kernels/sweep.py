@@ -117,7 +117,9 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
         Ground distance (metres) of each row along a line, from row 0.
     ell : float64[cols]
         Ground length (metres) of one row step at each column, used instead
-        of ``D`` when ``per_line`` is true.
+        of ``D`` when ``per_line`` is true: the step of the path that starts
+        in that column (a cell's own); a cell's horizon is measured with its
+        own column's steps, whichever line found its tangent vertex.
     t_floor : float
         Horizons below this tangent are reported as ``t_floor``.
     near : int
@@ -294,6 +296,12 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
                             ha = ha + fr * (hb - ha)
                         if ha != ha:
                             continue
+                        if per_line:
+                            # the distance along the cell's own path, not the line's: a
+                            # line between two rows steps as its upper row, and a cell of
+                            # the other row steps farther or less far (a horizon above the
+                            # true one where its steps are longer)
+                            den = (r - rp) * ell[kk]
                         h = (ha - zc) / den - curv * den
                         if not per_line and ri + 1 < rows:
                             # the best point of the cell's own path inside the patch that
