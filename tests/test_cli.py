@@ -305,3 +305,12 @@ def test_quiet_silences_warnings(runner, tmp_path):
     loud = runner.invoke(cli, ["shade", str(src), "-o", str(tmp_path / "a.tif")])
     quiet = runner.invoke(cli, ["shade", str(src), "-o", str(tmp_path / "b.tif"), "-q"])
     assert "no CRS" in loud.output and quiet.output == ""
+
+
+def test_python_m_demshade_runs_the_cli():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "demshade", "--version"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.startswith("demshade"), r.stderr
