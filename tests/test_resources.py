@@ -240,3 +240,13 @@ def test_too_many_lights_for_the_limit_name_the_lights():
     opts = api.resolve_options(lights=lights, memory_limit=236, workers=1, tile_size=64)
     with pytest.raises(InputError, match="600 lights need about .* over --memory-limit 236"):
         api.shade_array(z, (30.0, 30.0), opts)
+
+
+def test_animate_memory_limit_is_the_users(tmp_path, runner):
+    """``animate --memory-limit`` sets the budget the frames are planned against."""
+    dem = str(SAMPLE / "rmnp_dem.tif")
+    res = runner.invoke(cli, ["animate", dem, "-o", str(tmp_path / "f"), "--frames", "2000",
+                              "--gif", str(tmp_path / "a.gif"), "--memory-limit", "300"])
+    assert res.exit_code == 2, res.output
+    assert "over --memory-limit 300 MB" in res.output
+    assert not (tmp_path / "f").exists() and not (tmp_path / "a.gif").exists()
