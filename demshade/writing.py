@@ -256,11 +256,6 @@ def guard_outputs(outputs, inputs=(), overwrite: bool = False):
             raise OutputError(f"{path}: cannot write in {parent}; choose a writable location")
 
 
-def check_output_path(dst: str, src: str | None, overwrite: bool, kind: str = "geotiff"):
-    """:func:`guard_outputs` for one output and one input."""
-    guard_outputs([(dst, kind)], [src] if src else [], overwrite)
-
-
 def _reads(src: str, path: str) -> str:
     return "" if os.path.abspath(src) == os.path.abspath(path) else f" ({src} reads it)"
 
