@@ -229,7 +229,7 @@ class Sun:
         if self.altitude + self.radius >= 90.0:  # nodes (j + 0.5) 360 / m, fixed in azimuth
             j = np.floor(azr / (360.0 / m)).astype(np.int64)
         else:  # nodes evenly over [-hw, hw] about the sun's azimuth
-            hw = math.degrees(math.asin(min(1.0, math.sin(r) / math.cos(alt))))
+            hw = math.degrees(self._azimuth_half_width())
             rel = (azr - self.azimuth + 180.0) % 360.0 - 180.0
             j = np.floor((rel + hw) / (2.0 * hw / m)).astype(np.int64)
         return alts, nodes[np.clip(j, 0, m - 1)]
@@ -281,6 +281,14 @@ class Sun:
         alts = alts[alts > 0]
         return float(alts.min()) if alts.size else None
 
+    def _azimuth_half_width(self) -> float:
+        """Half the disc's span in azimuth (radians): ``asin(sin r / cos alt)``, or pi
+        once the zenith lies inside the disc (:meth:`disc_columns`, :meth:`rays_2d`)."""
+        if self.altitude + self.radius >= 90.0:
+            return math.pi
+        r = math.radians(self.radius)
+        return math.asin(min(1.0, math.sin(r) / math.cos(math.radians(self.altitude))))
+
     def disc_columns(self):
         """The disc in two dimensions, for suns whose disc is wide in azimuth (high suns).
 
@@ -300,10 +308,7 @@ class Sun:
             return None
         alt = math.radians(self.altitude)
         full = self.altitude + self.radius >= 90.0  # the zenith is inside the disc
-        if full:
-            hw = math.pi
-        else:
-            hw = math.asin(min(1.0, math.sin(r) / math.cos(alt)))
+        hw = self._azimuth_half_width()
         if hw <= DISC_2D_STRETCH * r:
             return None
         m = max(DISC_2D_MIN, math.ceil(2.0 * math.degrees(hw) / DISC_2D_STEP))
