@@ -25,7 +25,7 @@ import numpy as np
 from affine import Affine
 
 from .errors import DemshadeWarning, InputError
-from .units import VERTICAL_UNITS, linear_unit, vertical_scale  # noqa: F401 - re-exported
+from .units import linear_unit
 
 WGS84 = (6378137.0, 298.257223563)
 
@@ -39,11 +39,6 @@ class Grid:
     crs: object
     shape: tuple[int, int]
     nodata: float | None = None
-
-    def is_congruent_with(self, other: Grid) -> bool:
-        """True when both grids have the same CRS, transform and shape."""
-        return (self.shape == other.shape and self.transform.almost_equals(other.transform)
-                and self.crs == other.crs)
 
 
 #: A rotation or shear term at most this fraction of the pixel size is rounding noise

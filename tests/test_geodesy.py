@@ -7,7 +7,8 @@ from rasterio.crs import CRS
 from rasterio.transform import from_origin
 
 from demshade.cli.main import cli
-from demshade.grid import Grid, cell_sizes, vertical_scale
+from demshade.grid import Grid, cell_sizes
+from demshade.units import vertical_scale
 
 from conftest import rough_terrain, shared, write_tif
 
