@@ -1124,21 +1124,20 @@ class AtomicRaster:
     def write_bands(self, window, data: np.ndarray, mask: np.ndarray | None = None):
         """Write all bands ``data[band, rows, cols]`` of one window, and a dataset mask
         (0 = nodata, 255 = valid) when given."""
+        self._write(window, data, None, mask)
+
+    def write(self, window, data: np.ndarray):
+        """Write band 1 ``data[rows, cols]`` of one window."""
+        self._write(window, data, 1, None)
+
+    def _write(self, window, data: np.ndarray, indexes, mask: np.ndarray | None):
         _interrupted()
         r0, r1, c0, c1 = window
         try:
             w = Window(c0, r0, c1 - c0, r1 - r0)
-            self.ds.write(data, window=w)
+            self.ds.write(data, indexes, window=w)
             if mask is not None:
                 self.ds.write_mask(mask, window=w)
-        except (OSError, *GDAL_FAILURES) as e:
-            raise self._failed(e) from None
-
-    def write(self, window, data: np.ndarray):
-        _interrupted()
-        r0, r1, c0, c1 = window
-        try:
-            self.ds.write(data, 1, window=Window(c0, r0, c1 - c0, r1 - r0))
         except (OSError, *GDAL_FAILURES) as e:
             raise self._failed(e) from None
 
