@@ -357,14 +357,8 @@ def shade_file(src: str, dst: str, *, band: int | None = None, dtype: str = "flo
                 blocks["zmax"], mins = window_stats(STATS_BLOCK)
                 nr = -(-grid.shape[0] // STATS_BLOCK)
                 blocks["min"] = np.array(mins, dtype=float).reshape(nr, -1)
-            k = size // STATS_BLOCK
-            mins = blocks["min"]
-            minima = []
-            for r0, _, c0, _ in core_windows(grid.shape, size):
-                sub = mins[r0 // STATS_BLOCK:r0 // STATS_BLOCK + k,
-                           c0 // STATS_BLOCK:c0 // STATS_BLOCK + k]
-                minima.append(math.nan if np.all(np.isnan(sub)) else float(np.nanmin(sub)))
-            return blocks["zmax"], minima
+            # the block minima are a coarser copy whose cells line up with the windows
+            return blocks["zmax"], coarse_window_stats(blocks["min"], grid.shape, size)[1]
 
         estimate_note = None
         if dry_run and grid.shape[0] * grid.shape[1] > PLAN_EXACT_CELLS:
