@@ -930,12 +930,10 @@ def to_cog(tmp: str, options: dict, dtype: str, dst: str = "output") -> str:
 
 def stdout_problem() -> str | None:
     """Why stdout cannot take output (closed: ``>&-``), or None."""
-    out = sys.stdout
-    if out is None:  # Python found file descriptor 1 closed at start
+    if sys.stdout is None:  # Python found file descriptor 1 closed at start
         return "stdout is closed"
-    try:
-        fd = out.fileno()
-    except (OSError, ValueError, AttributeError):
+    fd = _stdout_fd()
+    if fd is None:
         return None  # not a file descriptor (a test runner's capture)
     try:
         os.fstat(fd)
