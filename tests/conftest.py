@@ -2,6 +2,7 @@
 
 import os
 import pathlib
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -54,3 +55,22 @@ def rough_terrain(rows, cols, seed=0, relief=300.0):
 def listdir_clean(path):
     """Files in a folder, to check that no temporary file was left behind."""
     return sorted(os.listdir(path))
+
+
+def traced_peak(fn, *args) -> int:
+    """Peak bytes tracemalloc traces while ``fn(*args)`` runs."""
+    tracemalloc.start()
+    try:
+        fn(*args)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def tile_peak(shade, z, tile) -> int:
+    """Peak traced bytes of ``shade(window, tile)`` on ``tile``'s read window of ``z``,
+    after a first call has compiled it."""
+    r0, r1, c0, c1 = tile.read
+    window = np.ascontiguousarray(z[r0:r1, c0:c1])
+    shade(window, tile)  # compile first
+    return traced_peak(shade, window, tile)

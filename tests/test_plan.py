@@ -1,7 +1,6 @@
 """Planning: demshade plan / --dry-run, the memory model and --memory-limit."""
 
 import json
-import tracemalloc
 
 import numpy as np
 import pytest
@@ -11,7 +10,7 @@ import demshade
 from demshade import api
 from demshade.cli.main import cli
 
-from conftest import listdir_clean, rough_terrain, shared, write_tif
+from conftest import listdir_clean, rough_terrain, shared, tile_peak, write_tif
 
 
 def test_plan_prints_and_writes_nothing(tmp_path, runner):
@@ -43,13 +42,7 @@ def test_tile_estimate_bounds_the_measured_tile_memory(method):
     minima = [float(np.nanmin(z))]
     model, tiles, _, _ = api.make_plan(z.shape, cells, opts, float(z.max()), minima)
     tile = tiles[0]
-    r0, r1, c0, c1 = tile.read
-    window = np.ascontiguousarray(z[r0:r1, c0:c1])
-    model.shade_tile(window, tile)  # compile first
-    tracemalloc.start()
-    model.shade_tile(window, tile)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
+    peak = tile_peak(model.shade_tile, z, tile)
     est = api.tile_bytes(model, tile)
     assert peak <= est * 1.25, (peak, est)
     assert peak >= est * 0.3, (peak, est)

@@ -7,7 +7,6 @@ MP4 is assembled) exceed ``--memory-limit``, each naming the option to change.
 """
 
 import time
-import tracemalloc
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ from demshade.errors import InputError
 from demshade.options import BASE_MB, DEFAULT_MEMORY_MB, MAX_RAYS, ray_table_mb
 from demshade.planning import check_tables, tile_bytes
 
-from conftest import SAMPLE, listdir_clean, rough_terrain, write_tif
+from conftest import SAMPLE, listdir_clean, rough_terrain, tile_peak, traced_peak, write_tif
 
 
 @pytest.fixture
@@ -82,10 +81,7 @@ def test_moderate_rays_still_shade(tmp_path, runner):
 def test_ray_tables_are_measured_honestly():
     """``ray_table_mb`` bounds what building one light's rays really takes."""
     n = 200_000
-    tracemalloc.start()
-    demshade.sun.Sun(315, 30, 0.533).ray_groups(n)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
+    peak = traced_peak(lambda: demshade.sun.Sun(315, 30, 0.533).ray_groups(n))
     assert peak <= ray_table_mb(n, 1, 0) * 2 ** 20 <= 3 * peak
 
 
@@ -119,13 +115,7 @@ def test_many_lights_are_planned():
     cells = api.cellsizes_from_arg((30.0, 30.0), z.shape[0])
     model, tiles, _, _ = api.make_plan(z.shape, cells, opts, float(z.max()), [float(z.min())])
     tile = tiles[0]
-    r0, r1, c0, c1 = tile.read
-    window = np.ascontiguousarray(z[r0:r1, c0:c1])
-    model.shade_tile_each(window, tile)  # compile first
-    tracemalloc.start()
-    model.shade_tile_each(window, tile)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
+    peak = tile_peak(model.shade_tile_each, z, tile)
     est = tile_bytes(model, tile)
     assert peak <= est * 1.25, (peak, est)
     one = api.make_plan(z.shape, cells, api.resolve_options(lights=lights[:1], method="exact",
