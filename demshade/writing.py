@@ -897,12 +897,17 @@ def _cog_options(options: dict, dtype: str) -> dict:
     return opts
 
 
+def _cog_temp(tmp: str) -> str:
+    """The temporary COG :func:`to_cog` makes from the temporary GeoTIFF ``tmp``."""
+    return tmp[:-5] + ".cog.part" if tmp.endswith(".part") else tmp + ".cog"
+
+
 def to_cog(tmp: str, options: dict, dtype: str, dst: str = "output") -> str:
     """Copy the finished GeoTIFF ``tmp`` to a Cloud Optimized GeoTIFF (GDAL's COG driver,
     with overviews); remove ``tmp`` and return the new temporary path."""
     from rasterio.shutil import copy as rio_copy
 
-    out = tmp[:-5] + ".cog.part" if tmp.endswith(".part") else tmp + ".cog"
+    out = _cog_temp(tmp)
     _LIVE.add(out)
     try:
         with gdal_errors() as errors, gdal_complaints() as said:
@@ -1146,7 +1151,7 @@ class AtomicRaster:
             self.ds = None
         if self.tmp:
             discard(self.tmp)
-            discard(self.tmp[:-5] + ".cog.part")
+            discard(_cog_temp(self.tmp))
         if self._stack is not None:
             self._stack.close()
             self._stack = None
