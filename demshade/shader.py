@@ -140,16 +140,26 @@ class ShadowModel:
     def __post_init__(self):
         # parameters are validated once, for users, by ``api.resolve_options``
         self.lights = [x if isinstance(x, Light) else Light(x) for x in self.lights]
-        self.groups, lows, needed, tan_lows = [], [], [], []
+        # per light: tangent of the lowest altitude that can light a cell (None: none can)
+        self.groups, lows, needed = [], [], []
         # analytic discs wide in azimuth (high suns): columns with their own horizons
         self._columns = {}
         for light in self.lights:
             sun = light.sun
             groups = sun.ray_groups(self.rays) if self.rays is not None else None
-            low = sun.lowest_lit_altitude(self.rays)
             if self.method == "local":
                 # local rays light every cell that is not under a wall: one unit of reach
                 low, groups = 0.0, None
+            elif groups is not None:
+                # the floor that proofs and traces settle cells at: for counted rays the very
+                # tangent the rays are counted with (math.tan and np.tan can differ by one
+                # unit in the last place, which left a plain dark under its lowest ray)
+                tans = [float(np.min(g.tan_alt)) for g in groups if g.tan_alt.size]
+                low = min(tans) if tans else None
+            else:
+                low = sun.lowest_lit_altitude(None)
+                low = None if low is None else math.tan(math.radians(low))
+            if self.method == "local":
                 azs = [sun.azimuth]
             elif low is None:
                 azs = []
@@ -162,17 +172,10 @@ class ShadowModel:
             self.groups.append(groups)
             lows.append(low)
             needed.append(azs)
-            if low is not None:
-                # the floor that proofs and traces settle cells at: for counted rays the very
-                # tangent the rays are counted with (math.tan and np.tan can differ by one
-                # unit in the last place, which left a plain dark under its lowest ray)
-                tans = [float(np.min(g.tan_alt)) for g in groups or () if g.tan_alt.size]
-                tan_lows.append(min(tans) if tans and self.method != "local"
-                                else math.tan(math.radians(low)))
         self._needed = needed
-        lit = [low for low in lows if low is not None]
+        tan_lows = [low for low in lows if low is not None]
         self._lit = [low is not None for low in lows]
-        self.dark = not lit
+        self.dark = not tan_lows
         if self.horizon_floor is not None:
             tan_lows = [math.tan(math.radians(self.horizon_floor))]
         self.tan_low = min(tan_lows) if tan_lows else math.inf
