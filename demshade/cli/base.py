@@ -17,7 +17,7 @@ import warnings
 
 import click
 
-from ..errors import DemshadeError, DemshadeWarning, InputError, OutputError
+from ..errors import DemshadeError, DemshadeWarning, OutputError
 
 #: the signals that end a run cleanly, and what the one line says
 SIGNALS = {"SIGTERM": "terminated", "SIGHUP": "hung up", "SIGINT": "interrupted"}
@@ -164,11 +164,7 @@ def translate_errors(invoke, ctx):
         return result
     except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
         raise
-    except InputError as e:
-        raise click.ClickException(str(e)) from None
-    except OutputError as e:
-        raise click.ClickException(str(e)) from None
-    except DemshadeError as e:
+    except DemshadeError as e:  # InputError, OutputError: one line, exit 1
         raise click.ClickException(str(e)) from None
     except Terminated as e:
         name = signal.Signals(e.signum).name
