@@ -188,8 +188,6 @@ def overview_elevations(dem, zscale: float, max_cells: int | None = None):
     None when the band has no such overview."""
     import rasterio
 
-    from .grid import Grid, Orientation
-
     max_cells = PLAN_OVERVIEW_CELLS if max_cells is None else max_cells
     factors = dem.dataset.overviews(dem.band)
     rows, cols = dem.native.shape
@@ -199,12 +197,8 @@ def overview_elevations(dem, zscale: float, max_cells: int | None = None):
             continue
         try:
             with rasterio.open(dem.dataset.name, overview_level=level) as ds:
-                native = Grid(ds.transform, ds.crs, (ds.height, ds.width),
-                              ds.nodatavals[dem.band - 1])
-                orient = Orientation.of(native.transform, native.shape)
-                ov = rio_io.Dem(ds, dem.band, orient.canonical(native), dem.path, native,
-                                orient)
-                z = ov.read((0, ds.height, 0, ds.width), zscale)
+                z = rio_io.Dem.of(ds, dem.band, dem.path).read((0, ds.height, 0, ds.width),
+                                                              zscale)
         except Exception:  # noqa: BLE001 - an overview that cannot be read: plan exactly
             return None
         return z, f

@@ -66,6 +66,13 @@ class Dem:
                              "-scale/-offset)")
         self._mask = _validity_plan(ds, self.band)
 
+    @classmethod
+    def of(cls, ds, band: int, path: str = "") -> Dem:
+        """Band ``band`` of the open dataset ``ds``, on its canonical grid."""
+        native = Grid(ds.transform, ds.crs, (ds.height, ds.width), ds.nodatavals[band - 1])
+        orientation = Orientation.of(native.transform, native.shape)
+        return cls(ds, band, orientation.canonical(native), path, native, orientation)
+
     @property
     def scaled(self) -> bool:
         """The band carries a scale or offset (elevation = raw x scale + offset)."""
@@ -229,9 +236,7 @@ def open_dem(path: str, band: int | None = 1):
                              f"band{'s' if ds.count != 1 else ''}); choose --band 1..{ds.count}")
         if ds.height < 1 or ds.width < 1:
             raise InputError(f"{path}: the raster is empty")
-        native = Grid(ds.transform, ds.crs, (ds.height, ds.width), ds.nodatavals[band - 1])
-        orientation = Orientation.of(native.transform, native.shape)
-        yield Dem(ds, band, orientation.canonical(native), path, native, orientation)
+        yield Dem.of(ds, band, path)
 
 
 @contextlib.contextmanager
