@@ -33,7 +33,7 @@ def composite(ctx, shadow, imagery, output, resampling, stretch, min_light, gamm
     """
     from ..composite import composite_file
     from ..errors import InputError
-    from ..writing import guard_outputs, parse_creation_options
+    from ..writing import parse_creation_options
     from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
@@ -41,8 +41,7 @@ def composite(ctx, shadow, imagery, output, resampling, stretch, min_light, gamm
         creation = parse_creation_options(creation_options)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
-    # the one write guard (exit 1): not the shadow, not the imagery, not a device
-    guard_outputs([(output, "composite")], [shadow, imagery], overwrite)
+    # composite_file runs the one write guard before any work (exit 1)
     info = composite_file(shadow, imagery, output, resampling=resampling, stretch=stretch,
                           min_light=min_light, gamma=gamma, creation_options=creation,
                           overwrite=overwrite)

@@ -61,7 +61,7 @@ def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scal
     """
     from ..errors import InputError
     from ..local import hillshade_file
-    from ..writing import guard_outputs, parse_creation_options
+    from ..writing import parse_creation_options
     from .base import setup_logging
 
     setup_logging(ctx, verbose, quiet)
@@ -70,7 +70,7 @@ def hillshade(ctx, dem, output, azimuth, altitude, gradient, mode, zfactor, scal
         creation = parse_creation_options(creation_options)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
-    guard_outputs([(output, "geotiff")], [dem], overwrite)  # the one write guard (exit 1)
+    # hillshade_file runs the one write guard before any work (exit 1)
     report = hillshade_file(dem, output, band=band, azimuth=azimuth, altitude=altitude,
                             mode=mode or "standard", gradient=gradient, edges=edges,
                             zfactor=zfactor, scale=scale, dtype=dtype,
