@@ -428,9 +428,8 @@ def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_op
     Tiles are canonical (north-up) windows; each result is written, flipped back, on
     the matching window of the DEM's native grid, so every output has the input's
     grid exactly (see :class:`demshade.grid.Orientation`)."""
-    native = getattr(dem, "native", None) or dem.grid
-    orient = getattr(dem, "orientation", None)
-    profile = writing.output_profile(native, dtype, nodata, None if cog else creation_options)
+    orient = dem.orientation
+    profile = writing.output_profile(dem.native, dtype, nodata, None if cog else creation_options)
     cog_opts = dict(creation_options or {}) if cog else None
     with contextlib.ExitStack() as stack:
         sinks = [stack.enter_context(writing.AtomicRaster(
@@ -444,10 +443,7 @@ def tiles_to_files(dem, dsts, tiles, compute_each, *, dtype, nodata, creation_op
                     data = encode(data)
                 elif nodata is not None and not math.isnan(nodata):
                     data = np.where(np.isnan(data), np.float32(nodata), data)
-                if orient is not None and orient.flipped:
-                    sink.write(orient.window(tile.core), orient.flip(data))
-                else:
-                    sink.write(tile.core, data)
+                sink.write(orient.window(tile.core), orient.flip(data))  # identity if north-up
 
         if runner is not None:
             runner(tiles, compute_each, write, progress)
