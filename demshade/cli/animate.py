@@ -173,10 +173,9 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
     if verbose:
         click.echo(f"demshade: {len(spec)} frames in {frames_dir} ({result['skipped']} kept, "
                    f"{result['passes']} passes over the data)", err=True)
-    for path, kind in ((gif, "gif"), (webp, "webp"), (apng, "apng"), (mp4, "mp4")):
-        if path:
-            anim.write_animation(path, result["frames"], spec, fps=fps, size=size, label=label,
-                                 kind=kind, overwrite=resume or overwrite)
-            if verbose:
-                click.echo(f"demshade: wrote {path}", err=True)
+    for path, kind in movies:
+        anim.write_animation(path, result["frames"], spec, fps=fps, size=size, label=label,
+                             kind=kind, overwrite=resume or overwrite)
+        if verbose:
+            click.echo(f"demshade: wrote {path}", err=True)
 
