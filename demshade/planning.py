@@ -295,8 +295,8 @@ def estimate(model, tiles, opts) -> tuple[float, float]:
                                + (16.0 * conc if model.method == "reference" else 0.0))
     peak = BASE_MB + (sum(sizes[:conc]) + fixed) / 2 ** 20
     naz = max(1, len(model.azimuths))
-    read = sum((t.read[1] - t.read[0]) * (t.read[3] - t.read[2]) for t in tiles)
-    core = sum((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in tiles)
+    read = sum(_cells(t.read) for t in tiles)
+    core = sum(_cells(t.core) for t in tiles)
     mean_reach = max(1.0, 0.5 * model.reach_cells)
     if model.method == "sweep":
         ns = read * (30.0 + 105.0 * model.passes) * naz
