@@ -24,6 +24,7 @@ from .engine import default_workers
 from .errors import InputError
 from .grid import CellSizes, cell_sizes
 from .kernels.local import GRADIENTS, MODES, hillshade as _hillshade_kernel
+from .options import is_real
 from .sun import Sun
 from .tiling import fixed_halo_tiles
 from .units import resolve_zscale
@@ -46,10 +47,7 @@ def _check(azimuth, altitude, mode, gradient):
 
 def _positive(name, v):
     """``v`` is None or a positive, finite real number (not NaN, not inf, not a bool)."""
-    if v is None:
-        return
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
-            or not (math.isfinite(v) and v > 0):
+    if v is not None and not (is_real(v) and math.isfinite(v) and v > 0):
         raise InputError(f"{name} must be a positive, finite number, got {v!r}")
 
 

@@ -117,7 +117,7 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if quality not in QUALITY:
         raise InputError(f"unknown quality {quality!r}; choose one of {', '.join(QUALITY)}")
     preset = QUALITY[quality]
-    if maxsearch is not None and not (_real(maxsearch) and math.isfinite(maxsearch)
+    if maxsearch is not None and not (is_real(maxsearch) and math.isfinite(maxsearch)
                                       and maxsearch > 0):
         raise InputError(f"maxsearch must be a positive, finite number of cells (None = "
                          f"unlimited), got {maxsearch!r}")
@@ -141,12 +141,12 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
                          "or another method")
     if step is None:
         step = DEFAULT_STEP
-    if not (_real(step) and math.isfinite(step) and 0 < step <= MAX_STEP):
+    if not (is_real(step) and math.isfinite(step) and 0 < step <= MAX_STEP):
         raise InputError(f"step must be a number of cells in (0, {MAX_STEP:g}], got {step!r}")
     if rays is not None and (isinstance(rays, bool) or not isinstance(rays, (int, np.integer))
                              or rays < 1):
         raise InputError(f"rays must be a whole number >= 1, got {rays!r}")
-    if zscale is not None and not (_real(zscale) and math.isfinite(zscale) and zscale > 0):
+    if zscale is not None and not (is_real(zscale) and math.isfinite(zscale) and zscale > 0):
         raise InputError(f"zscale must be a positive number (metres per elevation unit), "
                          f"got {zscale}")
     tile_size = DEFAULT_TILE if tile_size is None else tile_size
@@ -160,10 +160,10 @@ def resolve_options(*, azimuth=315.0, altitude=45.0, sun_diameter=0.533, rays=10
     if lambert not in (True, False):
         raise InputError(f"lambert must be True or False, got {lambert!r}")
     memory_mb = DEFAULT_MEMORY_MB if memory_limit is None else memory_limit
-    if not (_real(memory_mb) and math.isfinite(memory_mb) and memory_mb >= BASE_MB + 16):
+    if not (is_real(memory_mb) and math.isfinite(memory_mb) and memory_mb >= BASE_MB + 16):
         raise InputError(f"memory limit must be at least {BASE_MB + 16:.0f} MB (demshade itself "
                          f"takes about {BASE_MB:.0f} MB), got {memory_limit!r}")
-    if horizon_floor is not None and not (_real(horizon_floor) and -90 <= horizon_floor <= 90):
+    if horizon_floor is not None and not (is_real(horizon_floor) and -90 <= horizon_floor <= 90):
         raise InputError(f"horizon floor must be an altitude in degrees, got {horizon_floor!r}")
     if rays is not None:
         need = ray_table_mb(int(rays), len(lights), int(workers))
@@ -197,7 +197,7 @@ def human_mb(mb: float) -> str:
     return f"{mb / 1024:,.1f} GB" if mb >= 1024 else f"{mb:,.0f} MB"
 
 
-def _real(v) -> bool:
+def is_real(v) -> bool:
     """A real number (not a bool, a string or None); NaN and inf still need their own test."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
