@@ -90,8 +90,8 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
     """
     from .. import api
     from ..errors import InputError
-    from ..writing import parse_creation_options
-    from .base import setup_logging
+    from ..writing import guard_outputs, parse_creation_options
+    from .base import require_stdout, setup_logging
 
     setup_logging(ctx, verbose, quiet)
     try:
@@ -127,9 +127,6 @@ def shade(ctx, dem, output, azimuth, altitude, lights, when, lambert, sun_diamet
         creation = parse_creation_options(creation_options)
     except InputError as e:
         raise click.UsageError(str(e), ctx) from None
-    from ..writing import guard_outputs
-    from .base import require_stdout
-
     # the one write guard over every file this run writes, before any work (exit 1)
     guard_outputs([(output, "composite" if over else "geotiff"), (quicklook, "quicklook")],
                   [dem, over], overwrite)
