@@ -88,7 +88,7 @@ class Dem:
         w = Window(c0, r0, c1 - c0, r1 - r0)
         try:
             a = self.dataset.read(self.band, window=w, out_dtype="float64")
-            bad = ~self._valid(a, w)
+            bad = self._nodata(a, w)
         except RasterioError as e:
             raise InputError(f"{self.path}: cannot read its cells ({gdal_cause(e)}); the file "
                              "may be truncated or corrupt, or a source it names is missing") \
@@ -102,20 +102,21 @@ class Dem:
         a[bad] = np.nan
         return self.orientation.flip(a)
 
-    def _valid(self, raw: np.ndarray, w: Window) -> np.ndarray:
-        """True where the raw values of window ``w`` are data (see :func:`_validity_plan`)."""
+    def _nodata(self, raw: np.ndarray, w: Window) -> np.ndarray:
+        """True where the raw values of window ``w`` are nodata by the validity plan (see
+        :func:`_validity_plan`; non-finite values are the caller's)."""
         use_mask, nodata, near_max, alpha = self._mask
         if use_mask:
-            ok = self.dataset.read_masks(self.band, window=w) != 0
+            bad = self.dataset.read_masks(self.band, window=w) == 0
         else:
-            ok = np.ones(raw.shape, dtype=bool)
+            bad = np.zeros(raw.shape, dtype=bool)
         if nodata is not None:
-            ok &= raw != nodata
+            bad |= raw == nodata
         if near_max:
-            ok &= raw * near_max < FLT_MAX * (1.0 - FLT_MAX_RTOL)
+            bad |= raw * near_max >= FLT_MAX * (1.0 - FLT_MAX_RTOL)
         if alpha:
-            ok &= self.dataset.read(alpha, window=w) != 0
-        return ok
+            bad |= self.dataset.read(alpha, window=w) == 0
+        return bad
 
 
 def _validity_plan(ds, band: int):
