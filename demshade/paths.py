@@ -68,7 +68,10 @@ def band_directions(dx_row: np.ndarray, dy_row: np.ndarray, azimuth: float):
     its two rows' (what the first-band and lit proofs of the bounded trace rely on).
     """
     s, c = sincosd(azimuth)
-    if c == 0.0 or dx_row.size < 2:
+    if (c == 0.0 or dx_row.size < 2
+            or (np.all(dx_row == dx_row[0]) and np.all(dy_row == dy_row[0]))):
+        # (on uniform grids the rows' directions themselves: the midpoints' ``c * (1 / dy)``
+        # is an ulp off ``c / dy`` at some azimuths)
         return march_directions(dx_row, dy_row, azimuth)
     ix = 1.0 / dx_row
     iy = 1.0 / dy_row

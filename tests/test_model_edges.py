@@ -12,7 +12,7 @@ import demshade
 from demshade.errors import InputError
 from demshade.grid import metres_per_degree
 from demshade.kernels.raymarch import exact_horizon, march_horizon
-from demshade.paths import STRAY_TOL, band_directions, plan_sweep
+from demshade.paths import STRAY_TOL, band_directions, march_directions, plan_sweep
 from demshade.planning import cellsizes_from_arg, plan_sized
 from demshade.options import resolve_options
 from demshade.shader import ShadowModel
@@ -341,3 +341,18 @@ def test_one_ray_of_a_high_sun_is_the_suns_own_direction(az, alt):
     dc = -round(math.sin(math.radians(az)))
     dark = [bool(s[i0 + k * dr, i0 + k * dc] == 0.0) for k in range(1, 12)]
     assert dark == [True] * 7 + [False] * 4, (az, alt, dark)
+
+
+def test_band_directions_are_the_rows_on_uniform_grids():
+    # the bounded trace proves cells with the rows' directions and traces the rest with the
+    # bands': on uniform grids they must be one path, bit for bit (the bands' midpoint of
+    # 1 / dy, times cos, is an ulp off cos / dy at some azimuths)
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        n = int(rng.integers(2, 6))
+        dx = np.full(n, rng.uniform(0.1, 100.0))
+        dy = np.full(n, rng.uniform(0.1, 100.0))
+        az = float(rng.uniform(0.0, 360.0))
+        for got, want in zip(band_directions(dx, dy, az), march_directions(dx, dy, az),
+                             strict=True):
+            np.testing.assert_array_equal(got, want)
