@@ -142,9 +142,9 @@ def run_pool(jobs: Sequence, fn: Callable, workers: int, on_done: Callable | Non
                 result = f.result()  # re-raises a job's exception
                 if on_done:
                     on_done(futures[f], result)
-            if scope.parent is not None and scope.parent.cancelled():
-                raise Cancelled
-            writing._interrupted()  # a signal whose exception was swallowed (the CLI's hook)
+            # a signal whose exception was swallowed (the CLI's hook), and this thread's own
+            # run cancelled (a run inside another's job: scope.parent)
+            writing._interrupted()
     except BaseException:
         _cancel(scope, pool, futures, grace, lock)
         raise
