@@ -158,12 +158,12 @@ def test_output_exists_without_overwrite(runner, corpus):
 
 
 def test_disk_full_leaves_nothing(runner, corpus, monkeypatch):
-    from demshade import writing as io
+    from demshade import writing
 
     def full(self, window, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(io.AtomicRaster, "write", full)
+    monkeypatch.setattr(writing.AtomicRaster, "write", full)
     before = _snapshot(corpus)
     r = runner.invoke(cli, ["shade", corpus["dem"], "-o", corpus["out"]])
     assert r.exit_code == 1
