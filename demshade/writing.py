@@ -1161,32 +1161,29 @@ class AtomicRaster:
             self._discard()
             return False
         try:
-            try:
-                self.ds.close()
-                self.ds = None
-                if self.errors:
-                    raise OutputError(f"{self.dst}: GDAL failed while writing "
-                                      f"({scrub(self.errors[0], self.dst)}); check --co options "
-                                      "and free space")
-                if missing_blocks(self.tmp, _sparse(self.profile)):
-                    raise OutputError(f"{self.dst}: GDAL left blocks of the output unwritten "
-                                      "(see its messages above); check --co options")
-                if self.cog is not None:
-                    self.tmp = to_cog(self.tmp, self.cog, self.profile["dtype"], self.dst)
-                self._check_written()
-                _interrupted()
-                if self.dst == "-":
-                    to_stdout(self.tmp)
-                else:
-                    publish(self.tmp, self.dst, self.overwrite)
-            except OutputError:
-                raise
-            except (OSError, *GDAL_FAILURES) as e:
-                raise self._failed(e) from None
-        except BaseException:
-            self._discard()
+            self.ds.close()
+            self.ds = None
+            if self.errors:
+                raise OutputError(f"{self.dst}: GDAL failed while writing "
+                                  f"({scrub(self.errors[0], self.dst)}); check --co options "
+                                  "and free space")
+            if missing_blocks(self.tmp, _sparse(self.profile)):
+                raise OutputError(f"{self.dst}: GDAL left blocks of the output unwritten "
+                                  "(see its messages above); check --co options")
+            if self.cog is not None:
+                self.tmp = to_cog(self.tmp, self.cog, self.profile["dtype"], self.dst)
+            self._check_written()
+            _interrupted()
+            if self.dst == "-":
+                to_stdout(self.tmp)
+            else:
+                publish(self.tmp, self.dst, self.overwrite)
+        except OutputError:
             raise
-        self._discard()
+        except (OSError, *GDAL_FAILURES) as e:
+            raise self._failed(e) from None
+        finally:
+            self._discard()  # published or not, the temporary files and the capture end here
         return False
 
 
