@@ -15,6 +15,8 @@
   vertical unit is the ``units`` attribute (rioxarray's band unit), else the CRS's;
 * :meth:`Raster.wrap` puts a result back on the DataArray's coordinates and dimensions,
   with CRS, transform, nodata (as the CLI writes it), ``long_name`` and ``units``.
+  :meth:`Raster.wrap_bands` does so for a stack of bands (:func:`demshade.horizons`:
+  dims ``("azimuth", y, x)``), and :func:`map_tiles` with ``count`` runs one lazily.
 
 A Dask array (bare or inside a DataArray) is shaded lazily: :class:`Stats` is the planning
 pass (highest elevation, per-window minima and "any nodata" in one Dask computation, the
@@ -204,6 +206,32 @@ class Raster:
             res = res.expand_dims(self.band)
         return res.transpose(*self.dims)
 
+    def wrap_bands(self, out, dim: str, values, *, nodata, long_name: str, units: str,
+                   coord_attrs: dict | None = None):
+        """A canonical stack ``out`` of shape ``(len(values), rows, cols)`` on the
+        DataArray's grid: dims ``(dim, *spatial dims in the caller's order)``, coordinate
+        ``dim = values`` (with ``coord_attrs``), CRS, transform, nodata and attrs as
+        :meth:`wrap`. A squeezed length-1 band dim gives way to ``dim`` (rioxarray takes
+        the one non-spatial dim as the bands: ``.rio.to_raster`` writes one band each)."""
+        xr = _need("xarray")
+        if is_dask(out):
+            if self.orientation.flipped:
+                out = out[:, ::-1 if self.orientation.flip_rows else 1,
+                          ::-1 if self.orientation.flip_cols else 1]
+        else:
+            out = self.orientation.flip(out)
+        a = self.array
+        coords = {k: v for k, v in a.coords.items() if k != self.band}
+        coords[dim] = xr.Variable((dim,), np.asarray(values), attrs=dict(coord_attrs or {}))
+        res = xr.DataArray(out, coords=coords, dims=(dim, *a.dims),
+                           attrs={"long_name": long_name, "units": units})
+        if self.grid.crs is not None:
+            res = res.rio.write_crs(self.grid.crs)
+        res = res.rio.write_transform(self.grid.transform)
+        if nodata is not None:
+            res = res.rio.write_nodata(nodata, encoded=not math.isnan(nodata))
+        return res.transpose(dim, *(d for d in self.dims if d != self.band))
+
 
 def _nodata_rule(nd, dtype) -> tuple:
     """``(nodata in the array's type or None, near_max)`` as :func:`demshade.reading._validity_plan`."""
@@ -364,13 +392,15 @@ def _merged(chunks: tuple, need: int) -> tuple:
 
 
 def map_tiles(zm, depth: tuple[int, int, int, int], compute: Callable,
-              progress: Callable[[int, int], None] | None = None):
+              progress: Callable[[int, int], None] | None = None, count: int | None = None):
     """``compute(window, tile)`` over the blocks of the Dask array ``zm`` (canonical metres),
     lazily, through :func:`dask.array.map_overlap`: each block is a tile's core, read with
     ``depth = (top, bottom, left, right)`` more cells (clipped at the raster edge, the
     planner's windows). Blocks shorter than the depth are merged with their neighbours
     first; the result has ``zm``'s chunks. ``progress(done, blocks)`` follows the blocks
-    (with a local scheduler: a callback and its lock do not travel to other processes)."""
+    (with a local scheduler: a callback and its lock do not travel to other processes).
+    With ``count``, ``compute`` gives ``(count, rows, cols)`` per block and the result is
+    ``(count, *zm.shape)``, one chunk along the first axis."""
     import dask.array as da
 
     top, bottom, left, right = depth
@@ -386,7 +416,7 @@ def map_tiles(zm, depth: tuple[int, int, int, int], compute: Callable,
     lock, done = (threading.Lock(), [0]) if progress is not None else (None, None)
 
     def block(b, block_info=None):
-        i, j = block_info[None]["chunk-location"]
+        i, j = block_info[None]["chunk-location"][-2:]  # (after a new first axis)
         core = (ro[i], ro[i + 1], co[j], co[j + 1])
         halo = (top if i else 0, bottom if i < nr - 1 else 0,
                 left if j else 0, right if j < nc - 1 else 0)
@@ -400,6 +430,13 @@ def map_tiles(zm, depth: tuple[int, int, int, int], compute: Callable,
                 progress(done[0], nr * nc)
         return out
 
+    if count is not None:
+        out = da.map_overlap(block, z, depth={0: (top, bottom), 1: (left, right)},
+                             boundary="none", trim=False, allow_rechunk=False,
+                             dtype=np.float32, meta=np.empty((0, 0, 0), np.float32),
+                             chunks=((count,), *z.chunks), new_axis=[0])
+        want = ((count,), *zm.chunks)
+        return out.rechunk(want) if out.chunks != want else out
     out = da.map_overlap(block, z, depth={0: (top, bottom), 1: (left, right)},
                          boundary="none", trim=False, allow_rechunk=False, dtype=np.float32,
                          meta=np.empty((0, 0), np.float32), chunks=z.chunks)
@@ -425,6 +462,16 @@ def nan_like(zm):
     return np.full(zm.shape, np.nan, dtype=np.float32)
 
 
+def nan_stack(count: int, zm):
+    """All NaN (float32) of shape ``(count, *zm.shape)``, lazily for Dask."""
+    if is_dask(zm):
+        import dask.array as da
+
+        return da.full((count, *zm.shape), np.nan, dtype=np.float32,
+                       chunks=((count,), *zm.chunks))
+    return np.full((count, *zm.shape), np.nan, dtype=np.float32)
+
+
 def _metres(z, zscale: float, nodata):
     if is_dask(z):
         if z.ndim != 2:
@@ -448,7 +495,7 @@ class Meaning:
 
 
 def run(elevation, job: Callable, meaning: Meaning, *, cellsize=None, zscale=None,
-        nodata=None, option: str = "zscale"):
+        nodata=None, option: str = "zscale", bands: tuple | None = None):
     """An array function's ``job(zm, cells, stats)`` on ``elevation``.
 
     A DataArray: cell sizes, vertical unit (``zscale=None``: the ``units`` attribute, else
@@ -456,6 +503,8 @@ def run(elevation, job: Callable, meaning: Meaning, *, cellsize=None, zscale=Non
     (:meth:`Raster.wrap`). A numpy or Dask array needs ``cellsize`` (:data:`CELLSIZE_NEEDED`);
     ``zscale=None`` is 1. ``zm`` is canonical float64 metres with NaN for nodata (Dask
     stays lazy), ``cells`` a :class:`~demshade.grid.CellSizes`, ``stats`` a :class:`Stats`.
+    ``bands = (dim, values, coord_attrs)``: ``job`` gives a ``(len(values), rows, cols)``
+    stack, wrapped by :meth:`Raster.wrap_bands`.
     """
     from .planning import cellsizes_from_arg
 
@@ -482,4 +531,8 @@ def run(elevation, job: Callable, meaning: Meaning, *, cellsize=None, zscale=Non
         nd, note = output_nodata("float32", raster.grid.nodata, stats.has_nan)
         if note:
             warnings.warn(note, DemshadeWarning, stacklevel=3)
+    if bands is not None:
+        dim, values, coord_attrs = bands
+        return raster.wrap_bands(out, dim, values, nodata=nd, long_name=meaning.long_name,
+                                 units=meaning.units, coord_attrs=coord_attrs)
     return raster.wrap(out, nodata=nd, long_name=meaning.long_name, units=meaning.units)

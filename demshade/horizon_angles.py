@@ -28,13 +28,13 @@ import warnings
 
 import numpy as np
 
-from . import provenance, reading, writing
+from . import dataarray, provenance, reading, writing
 from .engine import checkpoint, run_tiles
 from .errors import DemshadeWarning, UsageError
 from .grid import cell_sizes
 from .options import RunReport
-from .planning import cellsizes_from_arg, plan_sized
-from .runners import array_stats, cache_mb, dem_stats, metres
+from .planning import plan_sized
+from .runners import cache_mb, dem_stats
 from .sky import sky_options
 from .units import resolve_zscale
 
@@ -96,34 +96,6 @@ class Ticker:
         with self.lock:
             self.done += n
             self.progress(self.done, self.total)
-
-
-def run_array(elevation, cellsize, build, count, *, nodata=None, zscale=1.0):
-    """Run a product over a numpy array: ``build(shape, cells, stats)`` returns
-    ``(tiles, compute, workers)``; ``compute(z, tile)`` gives ``(count, h, w)`` float32.
-    Returns a float32 ``(count, rows, cols)`` array (NaN = nodata)."""
-    from .dataarray import CELLSIZE_NEEDED, is_dask, is_dataarray
-
-    if is_dataarray(elevation) or is_dask(elevation):
-        raise UsageError("horizons take a numpy array with cellsize, or a file "
-                         "(horizons_file); not a DataArray or Dask array yet")
-    if cellsize is None:
-        raise UsageError(CELLSIZE_NEEDED)
-    zm = metres(elevation, zscale, nodata)
-    cells = cellsizes_from_arg(cellsize, zm.shape[0])
-    out = np.full((count,) + zm.shape, np.nan, dtype=np.float32)
-    if np.all(np.isnan(zm)):
-        return out
-    tiles, compute, workers = build(zm.shape, cells, array_stats(zm))
-
-    def write(tile, data):
-        r0, r1, c0, c1 = tile.core
-        out[:, r0:r1, c0:c1] = data
-
-    run_tiles(tiles, lambda t: np.ascontiguousarray(zm[t.read[0]:t.read[1],
-                                                      t.read[2]:t.read[3]]),
-              compute, write, workers)
-    return out
 
 
 def run_file(src, dst, build, count, *, band=None, zscale=None, creation_options=None,
@@ -206,9 +178,16 @@ def horizon_options(directions, quality="default", **shading):
                        **shading)
 
 
+#: the coordinate of a DataArray of horizons: its dim, and the attrs of its azimuths
+AZIMUTH_DIM = "azimuth"
+AZIMUTH_ATTRS = {"long_name": "azimuth of the horizon, clockwise from grid north",
+                 "units": "degree"}
+MEANING = "horizon elevation angle, degrees, floor 0"
+
+
 def horizons(elevation, *, cellsize=None, directions=DEFAULT_DIRECTIONS, maxsearch=None,
-             quality="default", method=None, nodata=None, zscale=1.0, curvature=None,
-             tile_size=None, workers=None, memory_limit=None, progress=None) -> np.ndarray:
+             quality="default", method=None, nodata=None, zscale=None, curvature=None,
+             tile_size=None, workers=None, memory_limit=None, progress=None):
     """Horizon elevation angles, degrees, of a height field toward ``directions`` azimuths.
 
     Returns float32 ``(directions, rows, cols)``: band ``k`` toward azimuth
@@ -218,18 +197,45 @@ def horizons(elevation, *, cellsize=None, directions=DEFAULT_DIRECTIONS, maxsear
     ``default`` (and ``exact``) = the exact trace of every cell, ``draft`` = the one-pass
     O(n) sweep (horizons never above the exact ones; see README, Sun hours and
     horizons, for its errors). Other parameters as in :func:`demshade.shade`.
+
+    ``elevation`` is a 2-D array with ``cellsize=(dx, dy)`` in metres, a Dask array with
+    ``cellsize``, or a georeferenced DataArray (rioxarray: its grid, vertical unit and
+    nodata, as a file gives them). A DataArray gives a DataArray of dims ``("azimuth",
+    y, x)`` (a length-1 band dim gives way to ``azimuth``; ``.rio.to_raster`` writes
+    ``horizons_file``'s bands), coordinate ``azimuth`` = ``360 k / directions`` degrees,
+    the CRS, transform and the nodata a file gets, ``long_name`` and ``units``
+    (``degree``). A Dask array stays lazy (``dask.array.map_overlap`` with the planned
+    halos; only the planning statistics are computed now).
     """
     opts = horizon_options(directions, maxsearch=maxsearch, quality=quality, method=method,
-                    zscale=zscale, curvature=curvature, tile_size=tile_size, workers=workers,
-                    memory_limit=memory_limit)
+                           zscale=zscale, curvature=curvature, tile_size=tile_size,
+                           workers=workers, memory_limit=memory_limit)
+    azimuths = list(opts.sky)
+    count = len(azimuths)
 
-    def build(shape, cells, stats):
-        plan = plan_sized(shape, cells, opts, stats)
-        return plan.tiles, HorizonBands(plan.horizons, opts.sky,
-                                        Ticker(len(plan.tiles), progress)), plan.workers
+    def job(zm, cells, stats):
+        if not np.isfinite(stats.zmax):
+            return dataarray.nan_stack(count, zm)
+        plan = plan_sized(zm.shape, cells, opts, stats)
+        if dataarray.is_dask(zm):
+            depth = dataarray.halo_depth(plan, cells, plan.horizons.maxsearch, stats)
+            return dataarray.map_tiles(zm, depth, HorizonBands(plan.horizons, azimuths),
+                                       progress, count=count)
+        out = np.empty((count, *zm.shape), dtype=np.float32)
 
-    return run_array(elevation, cellsize, build, len(opts.sky), nodata=nodata,
-                     zscale=1.0 if zscale is None else zscale)
+        def write(tile, data):
+            r0, r1, c0, c1 = tile.core
+            out[:, r0:r1, c0:c1] = data
+
+        compute = HorizonBands(plan.horizons, azimuths, Ticker(len(plan.tiles), progress))
+        run_tiles(plan.tiles, lambda t: np.ascontiguousarray(zm[t.read[0]:t.read[1],
+                                                              t.read[2]:t.read[3]]),
+                  compute, write, plan.workers)
+        return out
+
+    return dataarray.run(elevation, job, dataarray.Meaning(MEANING, "degree"),
+                         cellsize=cellsize, zscale=zscale, nodata=nodata,
+                         bands=(AZIMUTH_DIM, np.asarray(azimuths), AZIMUTH_ATTRS))
 
 
 @provenance.api
@@ -256,7 +262,7 @@ def horizons_file(src, dst, *, directions=DEFAULT_DIRECTIONS, maxsearch=None,
         return plan.tiles, compute, report_of(plan, cells, what)
 
     tags = {"DEMSHADE_AZIMUTHS": ",".join(f"{a:g}" for a in azimuths),
-            "DEMSHADE_PRODUCT": "horizon elevation angle, degrees, floor 0"}
+            "DEMSHADE_PRODUCT": MEANING}
     return run_file(src, dst, build, len(azimuths), band=band, zscale=zscale,
                     creation_options=creation_options, overwrite=overwrite, cog=cog,
                     descriptions=[band_description(a) for a in azimuths], tags=tags,
