@@ -43,7 +43,7 @@ from .kernels.raymarch import (
     march_horizon,
     max_pyramid,
 )
-from .kernels.sweep import sweep_dark, sweep_horizon, sweep_lit
+from .kernels.sweep import sweep_dark, sweep_horizon, sweep_lit_levels
 from .options import DEFAULT_STEP, HORIZON_METHODS, QUALITY
 from .paths import band_directions, march_directions, plan_sweep
 from .tiling import Tile
@@ -53,7 +53,7 @@ from .tiling import Tile
 #: :class:`HorizonModel` is built.
 BOUNDED = True
 #: Rasters of fewer cells take the plain trace even where :data:`BOUNDED` is set: there
-#: the proofs (:func:`first_patch_under`, :func:`sweep_lit`) save milliseconds and cost
+#: the proofs (:func:`first_patch_under`, :func:`sweep_lit_levels`) save milliseconds and cost
 #: over a second of compiling on a first run (an empty Numba cache); the answers are the
 #: same. Read at each trace (the tests set it to 0 to run the proofs on small rasters).
 BOUNDED_MIN_CELLS = 1 << 16
@@ -62,10 +62,12 @@ _EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
 #: their sweep line (grids whose cell size changes with the row).
 MAX_WIDE = 4
 _NO_PYRAMID = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 0)
-#: Share of a tile's cells left unproven by the one-row proof above which the bounded
-#: trace tries a second exact row (measured: one row is best on smooth terrain, two on
-#: mountains).
-SECOND_ROW = 0.04
+#: Near fields (rows) of the lit proof's levels (:func:`sweep_lit_levels`, one pass): a
+#: cell whose far field beyond ``LIT_LEVELS[i]`` rows cannot rise above the lowest ray is
+#: traced exactly over those rows only. On rugged terrain most lit cells that the one-row
+#: proof leaves are settled within 32 rows (exploradores mirrored to 4000^2, sun 135/20:
+#: of the cells left, 41 % within 4 rows, 74 % within 8, 90 % within 16, 95 % within 32).
+LIT_LEVELS = np.array([1, 2, 4, 8, 16, 32], dtype=np.int64)
 #: Share of a tile's cells left unproven by the lit proof above which the bounded trace
 #: runs the dark proof (:func:`sweep_dark`: cells whose horizon clears the ceiling).
 DARK_SHARE = 0.04
@@ -291,13 +293,14 @@ class HorizonModel:
 
         The nearest row toward the sun is traced exactly for every cell (most need
         no trace: :func:`first_patch_under` bounds it by the first patch's slopes);
-        :func:`sweep_lit` then proves, in O(1) per cell, that nothing further can
-        rise above the lowest ray for most lit cells, and a near field above
-        ``ceil`` already hides every light. Where more than :data:`SECOND_ROW` of
-        the cells stay unproven (rough terrain, where the one-row proof is loose),
-        a second row is traced for the cells that the two-row proof then settles.
-        Only the remaining cells get the full trace (which starts from their
-        near-field horizon). Every answer is the exact trace's: only the work
+        :func:`sweep_lit_levels` then proves, in one O(1)-per-cell pass, that nothing
+        beyond the first row can rise above the lowest ray for most lit cells, and a
+        near field above ``ceil`` already hides every light. Cells whose far field is
+        proven only beyond ``LIT_LEVELS[i]`` rows (rough terrain, where the one-row
+        proof is loose) are traced exactly over those rows, no further; the dark proof
+        (:meth:`_dark`) settles cells whose horizon clears ``ceil`` nearby. Only the
+        remaining cells get the full trace (which starts from their near-field
+        horizon). Every answer is the exact trace's: only the work
         differs. Below :data:`BOUNDED_MIN_CELLS` cells the plain trace runs instead.
         """
         if self.dx_row.size * self.ncols < BOUNDED_MIN_CELLS:
@@ -324,23 +327,22 @@ class HorizonModel:
             zo = np.ascontiguousarray(g.orient(z))
             Fi, Ff = g.Fi[orr], g.Ff[orr]
             core = _oriented_core(g, tile, zo.shape)
-
-            def proven(near):
-                lit = np.empty(zo.shape, dtype=np.bool_)
-                sweep_lit(zo, Fi, Ff, D, self.tan_low, near, wide, *core, lit)
-                return g.unorient(lit[core[0]:core[1], core[2]:core[3]])  # the core's marks
-
-            need &= ~proven(1)
+            lvl = np.empty(zo.shape, dtype=np.uint8)
+            sweep_lit_levels(zo, Fi, Ff, D, self.tan_low, LIT_LEVELS, wide, *core, lvl)
+            lvl = g.unorient(lvl[core[0]:core[1], core[2]:core[3]])  # the core's levels
+            need &= lvl != 0  # level 0: the first row (traced above) was all there was
             if wide == 0 and math.isfinite(ceil) and need.mean() > DARK_SHARE:
                 dark = self._dark(zo, g, Fi, Ff, D, v, ceil, tile)
                 out[dark & need] = math.inf  # above the ceiling: every light hidden
                 need &= ~dark
-            if need.mean() > SECOND_ROW:
-                second = need & proven(2)
-                if second.any():
-                    self._exact(z, band, min(self.maxsearch, 2.0 / v), tile, out, ceil,
-                                None, second)
-                    need &= ~second  # settled: a far field under the lowest ray
+            for i in range(1, LIT_LEVELS.size):
+                near = need & (lvl == i)
+                if near.any():
+                    # settled by the nearest LIT_LEVELS[i] rows: the far field is under
+                    # the lowest ray
+                    self._exact(z, band, min(self.maxsearch, float(LIT_LEVELS[i]) / v),
+                                tile, out, ceil, None, near)
+                    need &= ~near
         if need.any():
             self._exact(z, band, self.maxsearch, tile, out, ceil, pyramid, need)
 

@@ -19,7 +19,7 @@ from demshade import horizon_model
 from demshade.horizon_model import HorizonModel
 from demshade.kernels.intensity import count_lit_rays
 from demshade.kernels.raymarch import exact_horizon, exact_horizon_uniform, max_pyramid
-from demshade.kernels.sweep import sweep_dark, sweep_lit
+from demshade.kernels.sweep import sweep_dark, sweep_lit, sweep_lit_levels
 from demshade.paths import band_directions, march_directions, plan_sweep
 from demshade.shader import LightSet
 from demshade.sun import Sun
@@ -374,6 +374,40 @@ def test_sweep_lit_over_a_core_marks_what_the_sweep_of_every_line_marks(seed, az
     inside[ra:rb, ca:cb] = True
     np.testing.assert_array_equal(core[inside], every[inside])
     assert not core[~inside].any()
+
+
+@given(seed=st.integers(0, 10_000), az=st.floats(0, 359.9), alt=st.floats(0.5, 60),
+       wide=st.integers(0, 2), geographic=st.booleans(), core=st.booleans())
+@settings(max_examples=60, deadline=None)
+@example(seed=3, az=135.0, alt=20.0, wide=0, geographic=False, core=False)
+def test_sweep_lit_levels_marks_what_sweep_lit_marks_at_every_near_field(seed, az, alt, wide,
+                                                                         geographic, core):
+    """One pass of the levels proof gives, for each near field ``levels[i]``, exactly the
+    cells that :func:`sweep_lit` with that near field marks (the first level that marks a
+    cell is its level; every later one marks it too), over a core or the whole window."""
+    rng = np.random.default_rng(seed)
+    rows, cols = int(rng.integers(2, 70)), int(rng.integers(2, 70))
+    z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(1, 500)))
+    z[rng.random(z.shape) < 0.05] = np.nan
+    dx = (30.0 * np.cos(np.radians(np.linspace(60, 50, rows))) if geographic
+          else np.full(rows, 30.0))
+    g = plan_sweep(dx, np.full(rows, 31.0), az, cols)
+    zo = np.ascontiguousarray(g.orient(z))
+    n, m = zo.shape
+    D = g.D[:n] if g.D.size >= n else np.arange(n) * 31.0
+    ra, rb, ca, cb = 0, n, 0, m
+    if core:
+        ra, rb = sorted(int(x) for x in rng.integers(0, n + 1, 2))
+        ca, cb = sorted(int(x) for x in rng.integers(0, m + 1, 2))
+    t_low = math.tan(math.radians(alt))
+    levels = np.array([1, 2, 4, 8, 16, 32], dtype=np.int64)
+    got = np.empty(zo.shape, dtype=np.uint8)
+    sweep_lit_levels(zo, g.Fi, g.Ff, D, t_low, levels, wide, ra, rb, ca, cb, got)
+    assert set(np.unique(got)) <= {*range(levels.size), 255}
+    for i, near in enumerate(levels):
+        want = np.empty(zo.shape, dtype=np.bool_)
+        sweep_lit(zo, g.Fi, g.Ff, D, t_low, int(near), wide, ra, rb, ca, cb, want)
+        np.testing.assert_array_equal(got <= i, want, err_msg=f"near {near}")
 
 
 @pytest.mark.parametrize("az", np.arange(0.0, 360.0, 22.5))

@@ -537,6 +537,136 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, wide, ra, rb, ca, cb, out):
                 M[L] = w
 
 
+@njit(cache=True, nogil=True)
+def sweep_lit_levels(z, Fi, Ff, D, t_low, levels, wide, ra, rb, ca, cb, out):
+    """:func:`sweep_lit` for several near fields in one pass.
+
+    ``levels`` (int64, ascending, at least 1) are near fields in rows. ``out[r, c]``
+    (uint8) is the index ``i`` of the first level that :func:`sweep_lit` with
+    ``near = levels[i]`` marks (its far field beyond ``levels[i]`` rows cannot rise
+    above ``t_low``), 255 where none does (NaN cells, cells outside the core). The
+    marks are those of :func:`sweep_lit` (the oracle; tests compare every level): a
+    level's running maximum takes each row's line segments ``levels[i]`` rows late.
+    The caller traces a cell of level ``i`` exactly over its nearest ``levels[i]``
+    rows, and no further.
+    """
+    rows, cols = z.shape
+    out[:, :] = 255
+    nlev = levels.size
+    near = levels[nlev - 1]
+    rb = rb if rb < rows else rows
+    ca = ca if ca > 0 else 0
+    cb = cb if cb < cols else cols
+    if rows == 0 or cols == 0 or ra >= rb or ca >= cb:
+        return
+    span = 3 + 2 * wide  # columns of a line's range in one row
+    nq = cols + span - 1  # E[q]: columns q - span + 1 .. q of rows r - 1, r
+    fmin, fmax = _int_range(Fi)
+    b_first = -fmax - span
+    b_last = cols - fmin + wide
+    nl = b_last - b_first + 1
+    # the lines through the core (a cell belongs to the line at or left of it)
+    l_lo = nl
+    l_hi = 0
+    for r in range(ra, rb):
+        base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
+        l_lo = ca - base if ca - base < l_lo else l_lo
+        l_hi = cb - base if cb - base > l_hi else l_hi
+    l_lo = l_lo if l_lo > 0 else 0
+    l_hi = l_hi if l_hi < nl else nl
+    dmax = 0  # most columns a line steps between two rows
+    for r in range(1, rb):
+        d = Fi[r] - Fi[r - 1]
+        d = d if d > 0 else -d
+        dmax = d if d > dmax else dmax
+    gm = 2 * dmax + 1  # margins: a line's next row is up to dmax columns off
+    E = np.empty(nq, np.float64)  # this row's segment maxima
+    zp = np.empty(cols + 2 * (span - 1), np.float64)  # the row, nodata as -inf, padded
+    zp[:] = -np.inf
+    H = np.empty(nq, np.float64)  # the previous row's maxima over ``span`` columns
+    H[:] = -np.inf
+    # per level and line: running max of (corner height + t_low * D[r']) over rows
+    # r' <= r - levels[i]
+    M = np.empty((nlev, nl), np.float64)
+    M[:, :] = -np.inf
+    ring = np.empty((near, nl), np.float64)  # the last ``near`` rows' segments
+    ring[:, :] = -np.inf
+    for r in range(rb):
+        slot = r % near
+        for i in range(nlev):
+            n = levels[i]
+            if r >= n:
+                s = (r - n) % near
+                Mi = M[i]
+                ri = ring[s]
+                for L in range(l_lo, l_hi):
+                    w = ri[L]
+                    m = Mi[L]
+                    Mi[L] = w if w > m else m  # (branch-free: vectorised)
+        if r >= ra:
+            # core cells of row r against their line (the one at or left of each cell)
+            base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
+            lim0 = t_low * D[r]
+            for c in range(ca, cb):
+                v = z[r, c]
+                lim = v + lim0
+                lim = lim - 1e-12 * abs(lim)
+                L = c - base
+                for i in range(nlev):
+                    if M[i, L] <= lim:  # never for NaN
+                        out[r, c] = i
+                        break
+            if r == rb - 1:
+                break
+        # this row's maxima over ``span`` columns where the core's lines need them (q of
+        # line L is L + sh): E within dmax columns of the lines, H within dmax more
+        sh = b_first + Fi[r] + 2 + wide
+        ea = l_lo + sh - dmax - 1
+        eb = l_hi + sh + dmax + 1
+        qa = l_lo + sh - gm - 1
+        qb = l_hi + sh + gm + 1
+        qa = qa if qa > 0 else 0
+        qb = qb if qb < nq else nq
+        c_a = qa - span + 1
+        c_b = qb if qb < cols else cols
+        for c in range(c_a if c_a > 0 else 0, c_b):
+            v = z[r, c]
+            zp[c + span - 1] = v if v == v else -np.inf
+        for q in range(qa, qb):
+            m = zp[q]
+            for e in range(1, span):
+                x = zp[q + e]
+                m = m if m > x else x
+            if ea <= q < eb:
+                h = H[q]
+                E[q] = m if m > h else h
+            H[q] = m
+        if r == 0:
+            continue
+        # this row's segment (rows r - 1 .. r) of the core's lines
+        dk = Fi[r - 1] - Fi[r]
+        wD = t_low * D[r]
+        lo = -sh - dk if -sh - dk < -sh else -sh  # max(0, min(-sh, -sh - dk))
+        lo = lo if lo > 0 else 0
+        hi = nq - sh - dk if nq - sh - dk > nq - sh else nq - sh  # min(nl, max(...))
+        hi = hi if hi < nl else nl
+        lo = lo if lo > l_lo else l_lo
+        hi = hi if hi < l_hi else l_hi
+        for L in range(l_lo, l_hi):
+            ring[slot, L] = -np.inf
+        for L in range(lo, hi):
+            q = L + sh
+            e = E[q] if 0 <= q < nq else -np.inf
+            q2 = q + dk
+            if dk != 0 and 0 <= q2 < nq:
+                e2 = E[q2]
+                if e2 > e:
+                    e = e2
+            ring[slot, L] = e + wD
+
+
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _row_low(z, r, k0):
     """Lowest of ``z[r, k0 .. k0 + 2]``: no point of row ``r`` between columns ``k0`` and
