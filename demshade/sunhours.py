@@ -46,6 +46,7 @@ from . import dataarray, provenance, solar
 from .engine import checker, checkpoint
 from .errors import InputError, UsageError
 from .horizon_angles import DEFAULT_DIRECTIONS, Ticker, directions_azimuths, report_of, run_file
+from .kernels.sunhours import count_sun_rays
 from .options import HORIZON_METHODS, METHODS, human_mb, resolve_options
 from .planning import azimuth_table_bytes, plan_sized, sweep_tile_size
 from .shader import LightSet, ShadowModel
@@ -163,11 +164,18 @@ class Interpolated:
     """Horizons toward any azimuth, interpolated in angle between those of the
     directions ``360 k / N`` around it (duck-types :meth:`HorizonModel.horizon` for
     :class:`~demshade.shader.ShadowModel`). ``tangents`` maps direction ``k`` to its
-    horizon tangents over one tile's core."""
+    horizon tangents over one tile's core; ``stack`` holds their angles (radians), one
+    slice per direction (``slot[k]``), ``angles[k]`` the same slices by direction."""
 
     def __init__(self, tangents: dict, n: int):
         self.tangents = tangents
-        self.angles = {k: np.arctan(t) for k, t in tangents.items()}
+        keys = sorted(tangents)
+        shape = np.shape(tangents[keys[0]]) if keys else (0, 0)
+        self.stack = np.empty((len(keys), *shape))
+        self.slot = {k: s for s, k in enumerate(keys)}
+        for k, s in self.slot.items():
+            np.arctan(tangents[k], out=self.stack[s])
+        self.angles = {k: self.stack[s] for k, s in self.slot.items()}
         self.n = n
 
     def horizon(self, z, tile, az, ceil=math.inf, pyramid=None):
@@ -257,53 +265,78 @@ class SunHours:
 
 
     def _counted_rows(self, shared: Interpolated, steps: list) -> np.ndarray:
-        """:meth:`_counted` over the tile, in bands of rows on ``inner`` threads (numpy
-        releases the GIL over whole arrays)."""
-        rows = next(iter(shared.angles.values())).shape[0]
+        """:meth:`_counted` over the tile, in bands of rows on ``inner`` threads (the
+        kernel releases the GIL)."""
+        rows = shared.stack.shape[1]
         n = self.inner
         if n < 2 or rows < 2 * n:
-            return self._counted(shared, steps, slice(None))
+            return self._counted(shared, steps)
         cuts = [rows * k // n for k in range(n + 1)]
         check = checker()  # helper threads do not see the run's context
+        args = count_arrays(shared, steps)
+        out = np.empty(shared.stack.shape[1:])
 
         def band(a, b):
             check()
-            return self._counted(shared, steps, slice(a, b))
+            count_sun_rays(shared.stack, *args, a, b, out)
 
         with ThreadPoolExecutor(n) as pool:
-            return np.concatenate(list(pool.map(band, cuts[:-1], cuts[1:])))
-
-    def _counted(self, shared: Interpolated, steps: list, rows: slice) -> np.ndarray:
-        """One day's lit hours from counted rays against interpolated horizons: a ray of
-        altitude ``e`` escapes where the interpolated horizon angle is at most ``e`` (the
-        comparison ``shade`` makes in tangents, made in angles), each step weighing its
-        lit rays out of ``rays``."""
-        angles = {k: a[rows] for k, a in shared.angles.items()}
-        n = shared.n
-        shape = next(iter(angles.values())).shape
-        buf = np.empty(shape)
-        per = {}  # by the steps' weight per ray: [rays counted, rays blocked per cell]
-        for light, _ in steps:
-            w = light.lights[0].weight / light.rays
-            for g in light.groups[0]:
-                alts = np.sort(np.arctan(g.tan_alt))
-                k, t = bracket(g.azimuth, n)
-                a = angles[k]
-                if t == 0.0:
-                    h = a
-                else:
-                    np.subtract(angles[(k + 1) % n], a, out=buf)
-                    buf *= t
-                    buf += a  # a + t (b - a): exactly a where both are the same floor
-                    h = buf
-                if w not in per:
-                    per[w] = [0, np.zeros(shape, dtype=np.int64)]
-                per[w][0] += alts.size
-                per[w][1] += np.searchsorted(alts, h, side="left")  # rays strictly below h
-        out = np.zeros(shape)
-        for w, (rays, blocked) in per.items():
-            out += w * (rays - blocked)  # whole rays: a cell in shade all day gets 0
+            list(pool.map(band, cuts[:-1], cuts[1:]))
         return out
+
+    def _counted(self, shared: Interpolated, steps: list) -> np.ndarray:
+        """One day's lit hours from counted rays against interpolated horizons: a ray of
+        altitude ``e`` escapes where the interpolated horizon angle ``h = a + t (b - a)``
+        is at most ``e`` (the comparison ``shade`` makes in tangents, made in angles), each
+        step weighing its lit rays out of ``rays`` (:func:`count_arrays`, the kernel
+        :func:`~demshade.kernels.sunhours.count_sun_rays`)."""
+        out = np.empty(shared.stack.shape[1:])
+        count_sun_rays(shared.stack, *count_arrays(shared, steps), 0, out.shape[0], out)
+        return out
+
+
+def count_arrays(shared: Interpolated, steps: list) -> tuple:
+    """The steps' ray groups as :func:`~demshade.kernels.sunhours.count_sun_rays` takes
+    them: by bracket (the direction each group's azimuth follows), each group's fraction
+    ``t``, sorted ray altitudes (radians) and weight class (its step's weight per ray, in
+    order of first use: the order the lit hours are summed in)."""
+    n = shared.n
+    brackets: dict = {}  # direction k -> [(t, sorted altitudes, class)]
+    classes: dict = {}  # weight per ray -> [class, rays]
+    for light, _ in steps:
+        w = light.lights[0].weight / light.rays
+        for g in light.groups[0]:
+            alts = np.sort(np.arctan(g.tan_alt))
+            k, t = bracket(g.azimuth, n)
+            if w not in classes:
+                classes[w] = [len(classes), 0]
+            classes[w][1] += alts.size
+            brackets.setdefault(k, []).append((t, alts, classes[w][0]))
+    slot_a, slot_b, lo, hi, start, ts, alt_start, alts, klass = ([] for _ in range(9))
+    for k, groups in brackets.items():
+        slot_a.append(shared.slot[k])
+        slot_b.append(shared.slot[(k + 1) % n] if any(t > 0.0 for t, _, _ in groups)
+                      else shared.slot[k])
+        rays = [a for _, a, _ in groups if a.size]
+        lo.append(min((float(a[0]) for a in rays), default=math.inf))
+        hi.append(max((float(a[-1]) for a in rays), default=-math.inf))
+        start.append(len(ts))
+        for t, a, c in groups:
+            ts.append(t)
+            alt_start.append(sum(x.size for x in alts))
+            alts.append(a)
+            klass.append(c)
+    start.append(len(ts))
+    alt_start.append(sum(x.size for x in alts))
+    i64 = np.int64
+    return (np.array(slot_a, dtype=i64), np.array(slot_b, dtype=i64),
+            np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64),
+            np.array(start, dtype=i64), np.array(ts, dtype=np.float64),
+            np.array(alt_start, dtype=i64),
+            np.concatenate(alts) if alts else np.empty(0, dtype=np.float64),
+            np.array(klass, dtype=i64),
+            np.array([w for w in classes], dtype=np.float64),
+            np.array([r for _, r in classes.values()], dtype=i64))
 
 
 def shading_options(sun_diameter, rays, maxsearch, quality, method, zscale, curvature, tile_size,

@@ -17,7 +17,7 @@ from demshade.cli.main import cli
 from demshade.sun import Sun, disc_fraction_above
 from demshade.sunhours import SunPath, dates_of, parse_step
 
-from conftest import rough_terrain, write_tif
+from conftest import SAMPLE, rough_terrain, write_tif
 
 LON, LAT = -105.6, 46.0  # the arrays' place (a mid-latitude site; noon sun below 75 deg)
 
@@ -336,3 +336,186 @@ def test_cli_sunhours_options_reach_the_library(tmp_path, runner, cli_args, kwar
         got, lib, default = a.read(1), b.read(1), c.read(1)
     np.testing.assert_array_equal(lib, got)
     assert not np.array_equal(default, got)
+
+
+# -- the ray counts' kernel against the numpy oracle ------------------------------------
+
+def counted_numpy(shared, steps):
+    """The oracle of ``SunHours._counted``: numpy, one ``searchsorted`` per ray group
+    (rays strictly below the interpolated angle ``a + t (b - a)`` are blocked), summed per
+    weight class in order of first use (the code the kernel replaced)."""
+    from demshade.sunhours import bracket
+
+    angles, n = shared.angles, shared.n
+    shape = next(iter(angles.values())).shape
+    buf = np.empty(shape)
+    per = {}
+    for light, _ in steps:
+        w = light.lights[0].weight / light.rays
+        for g in light.groups[0]:
+            alts = np.sort(np.arctan(g.tan_alt))
+            k, t = bracket(g.azimuth, n)
+            a = angles[k]
+            if t == 0.0:
+                h = a
+            else:
+                np.subtract(angles[(k + 1) % n], a, out=buf)
+                buf *= t
+                buf += a
+                h = buf
+            if w not in per:
+                per[w] = [0, np.zeros(shape, dtype=np.int64)]
+            per[w][0] += alts.size
+            per[w][1] += np.searchsorted(alts, h, side="left")
+    out = np.zeros(shape)
+    for w, (rays, blocked) in per.items():
+        out += w * (rays - blocked)
+    return out
+
+
+def day_steps(date, lat=LAT, rays=10, n=48, weights=1):
+    """One day's lit steps as SunHours counts them: ``(LightSet, None)`` pairs (``weights``
+    > 1 spreads the steps over that many weights per ray, interleaved)."""
+    from demshade.shader import LightSet
+    from demshade.sun import Light
+
+    path = path_of(date, lat=lat)
+    day = path.lights(0.533, rays)[0]
+    out = []
+    for i, ls in enumerate(day):
+        if weights > 1:
+            light = ls.lights[0]
+            ls = LightSet((Light(light.sun, light.weight * (1 + i % weights)),), "exact", rays)
+        out.append((ls, None))
+    return out, n
+
+
+def shared_of(tangents, n):
+    from demshade.sunhours import Interpolated
+
+    return Interpolated(tangents, n)
+
+
+def assert_bits(got, want):
+    assert got.shape == want.shape
+    np.testing.assert_array_equal(got.view(np.uint64), want.view(np.uint64))
+
+
+def random_tangents(steps, n, shape, seed):
+    """Horizon tangents of every direction the steps use: per cell, all directions at one
+    floor under every ray (lit all day: the equal-floor shortcut), all over every ray
+    (dark), or random angles around the suns' altitudes with some cells at the floor, some
+    far over every ray and some NaN in one direction."""
+    from demshade.sunhours import bracket
+
+    rng = np.random.default_rng(seed)
+    used = set()
+    for ls, _ in steps:
+        for g in ls.groups[0]:
+            k, t = bracket(g.azimuth, n)
+            used |= {k, (k + 1) % n} if t > 0 else {k}
+    low = min(float(np.min(g.tan_alt)) for ls, _ in steps for g in ls.groups[0])
+    floor = math.tan(math.atan(low) - 0.01)
+    regime = rng.random(shape)
+    out = {}
+    for k in sorted(used):
+        t = np.tan(rng.uniform(-0.05, 1.2, shape))
+        t[rng.random(shape) < 0.3] = floor
+        t[rng.random(shape) < 0.05] = 50.0
+        t[rng.random(shape) < 0.01] = np.nan
+        t[regime < 0.3] = floor
+        t[(regime >= 0.3) & (regime < 0.4)] = 50.0
+        out[k] = t
+    return out
+
+
+@pytest.mark.parametrize("date,lat,n,weights,seed", [
+    ("2026-06-21", LAT, 48, 1, 0), ("2026-12-21", LAT, 48, 1, 1),
+    ("2026-03-20", LAT, 16, 3, 2), ("2026-06-21", 80.0, 48, 2, 3),
+    ("2026-12-21", -60.0, 7, 1, 4)])
+def test_ray_count_kernel_equals_the_numpy_oracle_on_random_horizons(date, lat, n, weights,
+                                                                     seed):
+    from demshade.sunhours import SunHours
+
+    steps, n = day_steps(date, lat=lat, n=n, weights=weights)
+    assert steps
+    tangents = random_tangents(steps, n, (37, 53), seed)
+    shared = shared_of(tangents, n)
+    want = counted_numpy(shared, steps)
+    hours = SunHours([], n, None, None)
+    assert_bits(hours._counted(shared, steps), want)
+    hours.inner = 3  # bands of rows on threads: the same bits
+    assert_bits(hours._counted_rows(shared, steps), want)
+    # the scene has cells lit all day, dark all day and partly lit
+    full = sum(ls.lights[0].weight / ls.rays * g.tan_alt.size for ls, _ in steps
+               for g in ls.groups[0])
+    assert want.min() == 0.0 and np.isclose(want.max(), full)
+    assert len(np.unique(want)) > 10
+
+
+def test_ray_count_kernel_on_steps_exactly_on_a_direction_and_equal_floors():
+    """t == 0 steps (the sun exactly on a direction: h = a, the neighbour unread, even NaN),
+    equal floors on both sides (h = a + t * 0), angles equal to a ray (not blocked)."""
+    from demshade.shader import LightSet
+    from demshade.sun import Light
+    from demshade.sunhours import SunHours
+
+    n = 8
+    steps = [(LightSet((Light(Sun(az, alt, 0.533), 1.0 / 6.0),), "exact", 10), None)
+             for az, alt in ((45.0, 10.0), (45.0, 20.0), (50.0, 12.0), (89.999, 3.0),
+                             (90.0, 30.0), (300.0, 0.1))]
+    alts = sorted(float(math.atan(t)) for ls, _ in steps for g in ls.groups[0]
+                  for t in g.tan_alt)
+    rng = np.random.default_rng(7)
+    shape = (20, 30)
+    tangents = {}
+    for k in (1, 2, 6, 7):
+        a = rng.choice([alts[0], alts[3], alts[-1], 0.0, -0.01, 0.3, 1.5], shape)
+        tangents[k] = np.tan(a)
+    tangents[2][:5] = np.nan  # the neighbour of the t == 0 steps at 90 (read by 50 and 89.999)
+    tangents[1][5:8] = np.nan
+    tangents[1][8:12] = tangents[2][8:12] = math.tan(alts[2])  # equal floors
+    shared = shared_of(tangents, n)
+    # both directions of the bracket 45..90 one bit over its lowest ray: that ray is
+    # blocked (no "all lit" shortcut), one bit under the highest: it escapes
+    low = min(float(math.atan(t)) for ls, _ in steps[:4] for g in ls.groups[0]
+              for t in g.tan_alt)
+    high = max(float(math.atan(t)) for ls, _ in steps[:4] for g in ls.groups[0]
+               for t in g.tan_alt)
+    for k in (1, 2):
+        shared.angles[k][12:15] = np.nextafter(low, 1.0)
+        shared.angles[k][15:18] = np.nextafter(high, -1.0)
+        shared.angles[k][18:20] = high
+    want = counted_numpy(shared, steps)
+    assert_bits(SunHours([], n, None, None)._counted(shared, steps), want)
+    assert len(np.unique(want)) > 5
+
+
+def test_ray_count_kernel_equals_the_oracle_on_real_horizons(tmp_path):
+    """The horizons sun hours traces on a real DEM (the bounded trace's floors and
+    ceilings, the sweep's directions): the kernel's counts are the oracle's, and a whole
+    sun-hours run through the oracle is the same file, bit for bit."""
+    from demshade import sunhours as sh
+
+    dem = str(SAMPLE / "jacksboro_srtm3.tif")
+    seen = []
+    orig = sh.SunHours._counted_rows
+
+    def both(self, shared, steps):
+        got = orig(self, shared, steps)
+        want = counted_numpy(shared, steps)
+        seen.append(np.array_equal(got.view(np.uint64), want.view(np.uint64)))
+        return want
+
+    results = {}
+    for name, fn in (("kernel", orig), ("oracle", both)):
+        sh.SunHours._counted_rows = fn
+        try:
+            demshade.sun_hours_file(dem, tmp_path / f"{name}.tif", date="2026-12-21",
+                                    workers=1)
+        finally:
+            sh.SunHours._counted_rows = orig
+        with rasterio.open(tmp_path / f"{name}.tif") as ds:
+            results[name] = ds.read(1)
+    assert seen and all(seen)
+    assert_bits(results["kernel"].astype(np.float64), results["oracle"].astype(np.float64))
