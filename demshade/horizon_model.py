@@ -65,9 +65,10 @@ _NO_PYRAMID = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.in
 #: Near fields (rows) of the lit proof's levels (:func:`sweep_lit_levels`, one pass): a
 #: cell whose far field beyond ``LIT_LEVELS[i]`` rows cannot rise above the lowest ray is
 #: traced exactly over those rows only. On rugged terrain most lit cells that the one-row
-#: proof leaves are settled within 32 rows (exploradores mirrored to 4000^2, sun 135/20:
-#: of the cells left, 41 % within 4 rows, 74 % within 8, 90 % within 16, 95 % within 32).
-LIT_LEVELS = np.array([1, 2, 4, 8, 16, 32], dtype=np.int64)
+#: proof leaves are settled within 64 rows (exploradores mirrored to 4000^2, sun 135/20:
+#: of the cells left, 41 % within 4 rows, 74 % within 8, 90 % within 16, 95 % within 32,
+#: 98 % within 64; a full trace there costs about 3.6 us a cell, a 64-row one 0.5 us).
+LIT_LEVELS = np.array([1, 2, 4, 8, 16, 32, 64], dtype=np.int64)
 #: Share of a tile's cells left unproven by the lit proof above which the bounded trace
 #: runs the dark proof (:func:`sweep_dark`: cells whose horizon clears the ceiling).
 DARK_SHARE = 0.04

@@ -386,7 +386,7 @@ def test_sweep_lit_levels_marks_what_sweep_lit_marks_at_every_near_field(seed, a
     cells that :func:`sweep_lit` with that near field marks (the first level that marks a
     cell is its level; every later one marks it too), over a core or the whole window."""
     rng = np.random.default_rng(seed)
-    rows, cols = int(rng.integers(2, 70)), int(rng.integers(2, 70))
+    rows, cols = int(rng.integers(2, 90)), int(rng.integers(2, 90))
     z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(1, 500)))
     z[rng.random(z.shape) < 0.05] = np.nan
     dx = (30.0 * np.cos(np.radians(np.linspace(60, 50, rows))) if geographic
@@ -400,7 +400,7 @@ def test_sweep_lit_levels_marks_what_sweep_lit_marks_at_every_near_field(seed, a
         ra, rb = sorted(int(x) for x in rng.integers(0, n + 1, 2))
         ca, cb = sorted(int(x) for x in rng.integers(0, m + 1, 2))
     t_low = math.tan(math.radians(alt))
-    levels = np.array([1, 2, 4, 8, 16, 32], dtype=np.int64)
+    levels = horizon_model.LIT_LEVELS
     got = np.empty(zo.shape, dtype=np.uint8)
     sweep_lit_levels(zo, g.Fi, g.Ff, D, t_low, levels, wide, ra, rb, ca, cb, got)
     assert set(np.unique(got)) <= {*range(levels.size), 255}

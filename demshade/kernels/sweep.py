@@ -545,8 +545,9 @@ def sweep_lit_levels(z, Fi, Ff, D, t_low, levels, wide, ra, rb, ca, cb, out):
     (uint8) is the index ``i`` of the first level that :func:`sweep_lit` with
     ``near = levels[i]`` marks (its far field beyond ``levels[i]`` rows cannot rise
     above ``t_low``), 255 where none does (NaN cells, cells outside the core). The
-    marks are those of :func:`sweep_lit` (the oracle; tests compare every level): a
-    level's running maximum takes each row's line segments ``levels[i]`` rows late.
+    marks are those of :func:`sweep_lit` (the oracle; tests compare every level): the
+    running maximum over a line's segments is kept for the last ``levels[-1]`` rows, and
+    level ``i`` reads it ``levels[i]`` rows late.
     The caller traces a cell of level ``i`` exactly over its nearest ``levels[i]``
     rows, and no further.
     """
@@ -585,24 +586,15 @@ def sweep_lit_levels(z, Fi, Ff, D, t_low, levels, wide, ra, rb, ca, cb, out):
     zp[:] = -np.inf
     H = np.empty(nq, np.float64)  # the previous row's maxima over ``span`` columns
     H[:] = -np.inf
-    # per level and line: running max of (corner height + t_low * D[r']) over rows
-    # r' <= r - levels[i]
-    M = np.empty((nlev, nl), np.float64)
-    M[:, :] = -np.inf
-    ring = np.empty((near, nl), np.float64)  # the last ``near`` rows' segments
-    ring[:, :] = -np.inf
+    # per line: P, the running max of (corner height + t_low * D[r']) over the segments
+    # r' <= r, and its value after each of the last ``near`` rows (level i compares a
+    # cell of row r with P after row r - levels[i])
+    P = np.empty(nl, np.float64)
+    P[:] = -np.inf
+    hist = np.empty((near, nl), np.float64)
+    hist[:, :] = -np.inf
     for r in range(rb):
         slot = r % near
-        for i in range(nlev):
-            n = levels[i]
-            if r >= n:
-                s = (r - n) % near
-                Mi = M[i]
-                ri = ring[s]
-                for L in range(l_lo, l_hi):
-                    w = ri[L]
-                    m = Mi[L]
-                    Mi[L] = w if w > m else m  # (branch-free: vectorised)
         if r >= ra:
             # core cells of row r against their line (the one at or left of each cell)
             base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
@@ -613,7 +605,9 @@ def sweep_lit_levels(z, Fi, Ff, D, t_low, levels, wide, ra, rb, ca, cb, out):
                 lim = lim - 1e-12 * abs(lim)
                 L = c - base
                 for i in range(nlev):
-                    if M[i, L] <= lim:  # never for NaN
+                    n = levels[i]
+                    m = hist[(r - n) % near, L] if r >= n else -np.inf
+                    if m <= lim:  # never for NaN
                         out[r, c] = i
                         break
             if r == rb - 1:
@@ -652,8 +646,6 @@ def sweep_lit_levels(z, Fi, Ff, D, t_low, levels, wide, ra, rb, ca, cb, out):
         hi = hi if hi < nl else nl
         lo = lo if lo > l_lo else l_lo
         hi = hi if hi < l_hi else l_hi
-        for L in range(l_lo, l_hi):
-            ring[slot, L] = -np.inf
         for L in range(lo, hi):
             q = L + sh
             e = E[q] if 0 <= q < nq else -np.inf
@@ -662,7 +654,12 @@ def sweep_lit_levels(z, Fi, Ff, D, t_low, levels, wide, ra, rb, ca, cb, out):
                 e2 = E[q2]
                 if e2 > e:
                     e = e2
-            ring[slot, L] = e + wD
+            w = e + wD
+            m = P[L]
+            P[L] = w if w > m else m
+        hs = hist[slot]
+        for L in range(l_lo, l_hi):
+            hs[L] = P[L]
 
 
 
