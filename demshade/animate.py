@@ -202,7 +202,7 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
             workers: int | None = None, band: int | None = None, dtype: str = "float32",
             creation_options: dict | None = None,
             progress: Callable[[int, int], None] | None = None, options: Options | None = None,
-            **shade_kwargs) -> dict:
+            directions: int | None = None, **shade_kwargs) -> dict:
     """Shade every frame into ``frames_dir``; returns ``{"frames": paths, "skipped": n,
     "passes": n, "unshaded": frame numbers}``: ``unshaded`` lists the frames made now with
     no valid cell in shadow (1-based), and one :class:`DemshadeWarning` says how many.
@@ -217,6 +217,15 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     imagery raster (the frames are then composites on its grid).
     ``progress(done, total)`` is called after each frame. Each frame records what made
     it (:mod:`demshade.provenance`), its caption and its place in the animation.
+
+    ``directions=N`` makes the frames from horizons toward ``N`` azimuths ``360 k / N``,
+    traced once for all the frames by sun hours' machinery (:mod:`demshade.sunhours`:
+    each direction only between its floor and ceiling for these suns), each frame's rays
+    counted against the horizon interpolated in angle between the two directions around
+    its azimuth, exactly as sun hours counts a step (see README, Animate, for the error
+    against per-frame passes). ``None`` (the default) shades each frame exactly, as
+    ``shade`` does; the interpolated path takes the horizon methods' presets only
+    (``method`` None, ``quality`` default or draft).
     """
     from .composite import check_overlap, check_params, composite_file
 
@@ -225,6 +234,14 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     for key in ("azimuth", "altitude", "lights", "when"):
         if key in shade_kwargs:
             raise UsageError(f"{key} is set per frame; do not pass it to animate")
+    if directions is not None:
+        from .horizon_angles import directions_azimuths
+
+        directions_azimuths(directions)
+        if shade_kwargs.get("method") is not None or shade_kwargs.get("quality") == "exact":
+            raise UsageError("interpolated frames (directions) take the horizon presets: "
+                             "no method, quality default or draft; --quality exact shades "
+                             "each frame exactly")
     ck = {"resampling": "bilinear", "min_light": 0.0, "gamma": 1.0, **(composite_kwargs or {})}
     check_params(ck["resampling"], ck["min_light"], ck["gamma"])
     # validated once, before any work; each pass replaces the lights (and the workers)
@@ -252,6 +269,8 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     shading = {k: v for k, v in sorted(shade_kwargs.items())
                if k not in ("tile_size", "memory_limit")}
     shading["dtype"] = dtype
+    if directions is not None:
+        shading["interpolated_directions"] = int(directions)
     over_key = None if over is None else {"imagery": os.path.abspath(over), **ck}
     tags = [_tag(f, shading, over_key) for f in frames]
 
@@ -274,7 +293,8 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     workers = workers or default_workers()
     # passes run at once share --memory-limit: as many threads as the costliest pass's
     # tiles fit in it (each pass plans its own tiles within the whole limit)
-    workers = min(workers, _threads_within(dem, band, frames, jobs, opts))
+    if directions is None:
+        workers = min(workers, _threads_within(dem, band, frames, jobs, opts))
     parallel = max(1, min(workers, len(jobs)))
     inner = max(1, workers // parallel)
 
@@ -310,6 +330,14 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     done = [len(frames) - len(todo)]
     if progress:
         progress(done[0], len(frames))
+    if directions is not None and todo:
+        passes = _interpolated_frames(dem, frames, todo, paths, frame_tags, opts, shade_kwargs,
+                                      directions, band=band, dtype=dtype,
+                                      creation_options=creation_options, over=over, ck=ck,
+                                      frames_dir=frames_dir, count=count,
+                                      progress=None if progress is None else
+                                      lambda k: progress(done[0] + k, len(frames)))
+        return _result(frames, paths, todo, passes, unshaded)
 
     def finished(ks, _):
         done[0] += len(ks)
@@ -320,11 +348,213 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     # once); a failure or a signal cancels the others (see demshade.engine.run_pool), the
     # outer grace leaving each pass's own run time to notice and remove its files
     run_pool(jobs, run, parallel, finished, name="frame", grace=GRACE + 0.5)
+    return _result(frames, paths, todo, len(jobs), unshaded)
+
+
+def _result(frames, paths, todo, passes, unshaded) -> dict:
     if unshaded:
         warnings.warn(unshaded_frames_note(frames, sorted(unshaded), len(todo)),
-                      DemshadeWarning, stacklevel=2)
-    return {"frames": paths, "skipped": len(frames) - len(todo), "passes": len(jobs),
+                      DemshadeWarning, stacklevel=3)
+    return {"frames": paths, "skipped": len(frames) - len(todo), "passes": passes,
             "unshaded": [k + 1 for k in sorted(unshaded)]}
+
+
+def _interpolated_frames(dem: str, frames: list[Frame], ks: list[int], paths: list[str],
+                         frame_tags: Callable, opts: Options, shade_kwargs: dict,
+                         directions: int, *, band, dtype, creation_options, over, ck,
+                         frames_dir, count: Callable, progress) -> int:
+    """Frames ``ks`` from horizons toward ``directions`` azimuths (see :func:`animate`):
+    as many passes over the data as the frames' arrays of a tile need to fit
+    ``--memory-limit`` beside the plan (one, but for very many frames of large tiles);
+    returns the number of passes. ``count(report, ks)`` receives each pass's cells in
+    shadow; ``progress(frames done)`` follows the tiles."""
+    from .composite import composite_file
+
+    batches = [ks]
+    first = _FramePass(dem, frames, ks, opts, shade_kwargs, directions, band, dtype)
+    per_frame = first.frame_mb()
+    room = opts.memory_mb - first.plan_mb
+    if per_frame * len(ks) > room:
+        size = max(1, int(room // per_frame)) if room > 0 else 1
+        batches = [ks[i:i + size] for i in range(0, len(ks), size)]
+    made = [0]
+    for n, batch in enumerate(batches):
+        fp = first if n == 0 and len(batches) == 1 else \
+            _FramePass(dem, frames, batch, opts, shade_kwargs, directions, band, dtype)
+
+        def tick(done, total, batch=batch):
+            if progress is not None:
+                progress(made[0] + len(batch) * done // max(1, total))
+
+        if over is None:
+            count(fp.write([paths[k] for k in batch], creation_options,
+                           {paths[k]: frame_tags(k) for k in batch}, tick), batch)
+        else:
+            tmps = [writing.new_temp(os.path.join(frames_dir, "frame"), ".tif") for _ in batch]
+            try:
+                count(fp.write(tmps, None, {tmp: frame_tags(k)
+                                            for k, tmp in zip(batch, tmps, strict=True)},
+                               tick), batch)
+                for k, tmp in zip(batch, tmps, strict=True):
+                    composite_file(tmp, over, paths[k], overwrite=True,
+                                   creation_options=creation_options, tags=frame_tags(k),
+                                   shadow_name=f"shadows of {dem} (this frame's sun)", **ck)
+            finally:
+                for tmp in tmps:
+                    writing.discard(tmp)
+        made[0] += len(batch)
+        if progress is not None:
+            progress(made[0])
+    return len(batches)
+
+
+class _FramePass:
+    """One pass of interpolated frames over the DEM: the plan of sun hours' machinery
+    (:func:`demshade.sunhours._builder`) for these frames' suns as one "day", and per tile
+    the directions' horizons, then every frame from them."""
+
+    def __init__(self, dem, frames, ks, opts, shade_kwargs, directions, band, dtype):
+        from . import sunhours as sh
+        from .grid import cell_sizes
+        from .runners import dem_stats
+
+        self.src, self.band, self.dtype, self.opts, self.n = dem, band, dtype, opts, directions
+        self.ks = ks
+        d = opts.sun.sun_diameter
+        path = sh.SunPath([frames[k].azimuth for k in ks], [frames[k].altitude for k in ks],
+                          1.0, 1)
+        shading = dict(sun_diameter=d, rays=opts.rays, maxsearch=shade_kwargs.get("maxsearch"),
+                       quality=shade_kwargs.get("quality", "default"), method=None,
+                       zscale=opts.zscale, curvature=shade_kwargs.get("curvature"),
+                       tile_size=shade_kwargs.get("tile_size"), workers=opts.workers,
+                       memory_limit=shade_kwargs.get("memory_limit"))
+        self.lit = {i: None for i, _ in path.lit_steps(d, opts.rays)[0]}
+        with reading.open_dem(dem, band) as grid_dem:
+            self.cells = cell_sizes(grid_dem.grid)
+            self.shape = grid_dem.grid.shape
+            self.stats, self.has_nan = dem_stats(grid_dem, opts.zscale, dem)
+            self.plan, compute = sh._builder(path, shading, False, directions, None)(
+                self.shape, self.cells, self.stats)
+        self.directions, steps = compute.days[0]
+        self.lit = dict(zip(self.lit, (ls for ls, _ in steps), strict=True))
+        self.model = compute.model
+        self.plan_mb = self.plan.memory_mb
+        self.lights = with_lights(opts, [(frames[k].azimuth, frames[k].altitude) for k in ks],
+                                  1).lights
+
+    def frame_mb(self) -> float:
+        """MB each frame holds while the tiles in flight (one per worker) wait to be
+        written: its output array (float32 or uint8) of each."""
+        cells = max((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in self.plan.tiles)
+        return self.plan.workers * cells * (4 if self.dtype == "float32" else 1) / 2 ** 20
+
+    def tile(self, z, tile):
+        """Every frame of the tile: ``(arrays as written, [(in shadow, valid)])``."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        from . import sunhours as sh
+        from .engine import checker, checkpoint
+        from .runners import count_shadow
+
+        r0, r1, c0, c1 = tile.core_in_read
+        hole = np.isnan(z[r0:r1, c0:c1])
+        pyramid = []
+        tangents = {}
+        for k, (h, ceil) in self.directions.items():
+            checkpoint()  # a cancelled run stops between kernel calls
+            tangents[k] = h.horizon(z, tile, h.azimuths[0], ceil, pyramid)
+        shared = sh.Interpolated(tangents, self.n) if tangents else None
+        encode = writing.to_uint8 if self.dtype == "uint8" else None
+        lambert = self.opts.lambert
+        check = checker()
+
+        def frame(i):
+            check()
+            ls = self.lit.get(i)
+            if ls is None:  # dark: as shade's
+                one = np.zeros(hole.shape, dtype=np.float32)
+                one[hole] = np.nan
+                part = one
+            elif ls.groups[0] is not None:  # counted rays, as sun hours counts a step
+                lit = sh.lit_rays(shared, ls) / ls.rays
+                part = lit.astype(np.float32)
+                part[hole] = np.nan
+                if lambert:
+                    lit *= self.model(ls, shared).incidence(z, tile, ls.lights[0].sun)
+                    one = lit.astype(np.float32)
+                    one[hole] = np.nan
+                else:
+                    one = part
+            else:  # the analytic disc against the interpolated horizons (sun hours' too)
+                model = dataclasses.replace(self.model(ls, shared), lambert=lambert)
+                parts = []
+                one = model.shade_tile_each(z, tile, parts)[0]
+                part = parts[0]
+            counts = [0, 0]
+            count_shadow(counts, part, encode)
+            if encode is not None:
+                one = encode(one)
+            elif self.nodata is not None and not math.isnan(self.nodata):
+                one = np.where(np.isnan(one), np.float32(self.nodata), one)
+            return one, counts
+
+        inner = self.plan.inner
+        if inner > 1 and len(self.ks) > 1:
+            with ThreadPoolExecutor(inner) as pool:
+                done = list(pool.map(frame, range(len(self.ks))))
+        else:
+            done = [frame(i) for i in range(len(self.ks))]
+        return [a for a, _ in done], [c for _, c in done]
+
+    def write(self, outs: list, creation_options, tags: dict, progress) -> object:
+        """Write the frames into ``outs`` (atomically, each with its provenance and
+        ``tags``); returns their counts as a report does (``cells_in_shadow``,
+        ``valid_cells``)."""
+        import contextlib
+        import types
+
+        from . import provenance
+        from .api import _metadata
+        from .engine import run_tiles
+        from .units import resolve_zscale
+
+        with reading.bounded_cache(), reading.open_dem(self.src, self.band) as dem:
+            grid = dem.grid
+            writing.check_creation(writing.output_profile(grid, self.dtype, None,
+                                                          creation_options), None, str(outs[0]))
+            _, znote = resolve_zscale(self.opts.zscale, dem.dataset.units[dem.band - 1],
+                                      grid.crs, path=self.src)
+            self.nodata, _ = writing.output_nodata(self.dtype, grid.nodata, any(self.has_nan))
+            n = self.n
+
+            def product(record, dtype):
+                record.add("horizons", f"interpolated between {n} directions (360 k / {n} "
+                           "deg), traced once for every frame of the pass (demshade.sunhours)")
+                return provenance.shade_band(dtype, 1, self.opts.lambert)
+
+            opts = dataclasses.replace(self.opts, lights=self.lights)
+            metas = _metadata(outs, True, opts, self.plan, self.opts.zscale, znote, self.dtype,
+                              None, product, tags)
+            profile = writing.output_profile(dem.native, self.dtype, self.nodata,
+                                             creation_options)
+            orient = dem.orientation
+            counts = [[0, 0] for _ in outs]
+            with contextlib.ExitStack() as stack:
+                sinks = [stack.enter_context(writing.AtomicRaster(
+                    d, profile, tags=metas[d], overwrite=True)) for d in outs]
+
+                def write(tile, result):
+                    datas, tile_counts = result
+                    for sink, data, c, tc in zip(sinks, datas, counts, tile_counts,
+                                                 strict=True):
+                        c[0] += tc[0]
+                        c[1] += tc[1]
+                        sink.write(orient.window(tile.core), orient.flip(data))
+
+                run_tiles(self.plan.tiles, lambda t: dem.read(t.read, self.opts.zscale),
+                          self.tile, write, self.plan.workers, progress)
+        return types.SimpleNamespace(cells_in_shadow=[c[0] for c in counts],
+                                     valid_cells=[c[1] for c in counts])
 
 
 def unshaded_frames_note(frames: list[Frame], ks: list[int], made: int) -> str:

@@ -29,7 +29,8 @@ Two ways to get each step's lit fraction:
   (one pass, the near field exact), where the sweep's range allows (every azimuth on
   uniform grids, north-south dominant ones on geographic grids) and the default method
   and unlimited reach are asked for; the others, the bounded exact trace. The steps'
-  rays are then counted against the interpolated angles in one pass per ray group.
+  rays are then counted against the interpolated angles in one pass over the cells
+  (:func:`demshade.kernels.sunhours.count_sun_rays`).
 """
 
 from __future__ import annotations
@@ -145,6 +146,10 @@ class SunPath:
     def lights(self, sun_diameter, rays, method="exact") -> list:
         """Per day, one :class:`~demshade.shader.LightSet` per step whose sun can light a
         cell (its weight: the step's hours per day of the mean)."""
+        return [[ls for _, ls in day] for day in self.lit_steps(sun_diameter, rays, method)]
+
+    def lit_steps(self, sun_diameter, rays, method="exact") -> list:
+        """:meth:`lights` with each step's index: per day, ``[(k, LightSet)]``."""
         w = self.step_hours / self.days
         days = []
         for d in range(self.days):
@@ -155,7 +160,7 @@ class SunPath:
                     continue  # the whole disc below the horizon: dark
                 ls = LightSet((Light(Sun(a, min(e, 90.0), sun_diameter), w),), method, rays)
                 if not ls.dark:
-                    out.append(ls)
+                    out.append((k, ls))
             days.append(out)
         return days
 
@@ -293,6 +298,17 @@ class SunHours:
         out = np.empty(shared.stack.shape[1:])
         count_sun_rays(shared.stack, *count_arrays(shared, steps), 0, out.shape[0], out)
         return out
+
+
+def lit_rays(shared: Interpolated, light: LightSet) -> np.ndarray:
+    """How many of one step's rays escape the interpolated horizons, per cell (float64,
+    whole numbers: :meth:`SunHours._counted`'s count of that step alone, a ray weighing
+    1)."""
+    args = list(count_arrays(shared, [(light, None)]))
+    args[9] = np.ones_like(args[9])  # (one class: every ray weighs 1)
+    out = np.empty(shared.stack.shape[1:])
+    count_sun_rays(shared.stack, *args, 0, out.shape[0], out)
+    return out
 
 
 def count_arrays(shared: Interpolated, steps: list) -> tuple:

@@ -5,6 +5,7 @@ import os
 import numpy as np
 import pytest
 import rasterio
+import rasterio.warp
 from PIL import Image
 
 import demshade
@@ -154,3 +155,190 @@ def test_existing_animation_is_refused_before_any_work(tmp_path, runner):
     res = runner.invoke(cli, ["animate", shared(DEM), "-o", str(tmp_path / "f"), "--frames", "2",
                               "--gif", str(gif), "--overwrite"])
     assert res.exit_code == 0 and Image.open(gif).n_frames == 2
+
+
+# -- --date frames from horizons traced once (interpolated) ---------------------------
+
+def _frames_of_day(dem, date, every="10min"):
+    """The sun's path from 05:00 to 21:00 local mean solar time (as bench/animate.py)."""
+    with rasterio.open(dem) as ds:
+
+        x, y = ds.transform * (ds.width / 2, ds.height / 2)
+        lon = rasterio.warp.transform(ds.crs, "EPSG:4326", [x], [y])[0][0]
+    m = round(lon / 15.0 * 60.0)
+    tz = f"{'+' if m >= 0 else '-'}{abs(m) // 60:02d}:{abs(m) % 60:02d}"
+    return anim.sun_path(dem, date, "05:00", "21:00", every, tz)
+
+
+def _stack(paths):
+    return np.stack([_read(p) for p in paths])
+
+
+def test_interpolated_frames_within_the_documented_bound(tmp_path):
+    """README, Animate: over a day's frames the interpolated path errs at most 0.006 in mean
+    absolute intensity, at most 1.1 % of the cells differ, the worst frame's mean at most
+    0.03 (measured on the sample DEMs and two more by bench/animate.py)."""
+    dem = shared("storml_elev_filled.tif")
+    frames = _frames_of_day(dem, "2026-12-21")
+    exact = anim.animate(dem, str(tmp_path / "e"), frames, dtype="float32")
+    interp = anim.animate(dem, str(tmp_path / "i"), frames, dtype="float32", directions=48)
+    assert interp["passes"] == 1 and exact["passes"] > 40
+    e, i = _stack(exact["frames"]), _stack(interp["frames"])
+    ok = ~np.isnan(e)
+    np.testing.assert_array_equal(ok, ~np.isnan(i))
+    d = np.abs(e - i)
+    assert 0 < np.mean(d[ok]) <= 0.006
+    assert np.mean(d[ok] > 0) <= 0.011
+    assert max(float(np.mean(d[k][ok[k]])) for k in range(len(frames))) <= 0.03
+    # a night frame is dark either way, and the day has shadows to compare
+    assert np.nanmax(i[0]) == 0.0 == np.nanmax(e[0])
+    assert np.nanmin(e[len(frames) // 2]) < 1.0
+
+
+def test_interpolated_frames_equal_sun_hours_steps_counted(tmp_path):
+    """Frames at sun hours' own steps, counted against the same horizons: each frame's lit
+    rays summed over the day, times the hours per ray, are the sun-hours file bit for bit."""
+    from demshade import sunhours as sh
+
+    dem = shared("storml_elev_filled.tif")
+    with demshade.reading.open_dem(dem) as d:
+        lon, lat, elev, conv = sh.place_of(d, 1.0)
+    path = sh.SunPath.over(lon, lat, sh.dates_of("2026-06-21"), "30min", elev, conv)
+    frames = [anim.Frame(float(a), float(e), "") for a, e in zip(path.azimuths, path.altitudes,
+                                                                  strict=True)]
+    r = anim.animate(dem, str(tmp_path / "f"), frames, dtype="float32", directions=48,
+                     workers=1)
+    lit = np.rint(_stack(r["frames"]).astype(np.float64) * 10.0)  # rays escaping, of 10
+    assert np.nanmax(lit) == 10 and np.nanmin(lit) == 0
+    sh.sun_hours_file(dem, tmp_path / "h.tif", date="2026-06-21", every="30min", workers=1)
+    want = _read(tmp_path / "h.tif")
+    got = (path.step_hours / 10 * np.sum(lit, axis=0)).astype(np.float32)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    ok = ~np.isnan(want)
+    np.testing.assert_array_equal(got[ok].view(np.uint32), want[ok].view(np.uint32))
+
+
+def test_exact_quality_keeps_per_frame_passes_equal_to_shade(tmp_path, runner):
+    """--date --quality exact: each frame is its own shade run (the frames as before the
+    interpolated path), bit for bit; the default differs from it somewhere."""
+    dem = shared(DEM)
+    base = ["animate", dem, "--date", "2026-06-21", "--from", "06:00", "--to", "18:00",
+            "--every", "3h", "--tz", "-07:00", "--dtype", "float32", "-j", "1", "-v"]
+    res = runner.invoke(cli, [*base, "-o", str(tmp_path / "e"), "--quality", "exact"])
+    assert res.exit_code == 0, res.output
+    assert "5 passes over the data" in res.output
+    frames = anim.sun_path(dem, "2026-06-21", "06:00", "18:00", "3h", "-07:00")
+    for k, f in enumerate(frames):
+        one = tmp_path / f"one{k}.tif"
+        demshade.shade_file(dem, str(one), azimuth=f.azimuth, altitude=f.altitude,
+                            quality="exact", warn_no_shadow=False)
+        got = _read(tmp_path / "e" / f"frame_{k + 1:04d}.tif")
+        assert np.array_equal(got, _read(one), equal_nan=True), k
+    res = runner.invoke(cli, [*base, "-o", str(tmp_path / "i")])
+    assert res.exit_code == 0, res.output
+    assert "1 passes over the data" in res.output
+    diff = [not np.array_equal(_read(tmp_path / "i" / f"frame_{k + 1:04d}.tif"),
+                               _read(tmp_path / "e" / f"frame_{k + 1:04d}.tif"), equal_nan=True)
+            for k in range(len(frames))]
+    assert any(diff)
+
+
+def test_cli_date_interpolated_end_to_end(tmp_path, runner):
+    dem = shared(DEM)
+    out = tmp_path / "f"
+    args = ["animate", dem, "-o", str(out), "--date", "2026-12-21", "--from", "07:00", "--to",
+            "17:00", "--every", "1h", "--tz", "-07:00", "--gif", str(tmp_path / "a.gif"),
+            "--size", "60", "-v"]
+    res = runner.invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    names = sorted(os.listdir(out))
+    assert names == [f"frame_{k:04d}.tif" for k in range(1, 12)]
+    assert Image.open(tmp_path / "a.gif").n_frames >= 10  # (pillow merges equal frames)
+    with rasterio.open(dem) as d, rasterio.open(out / names[5]) as f:
+        assert (f.crs, f.transform, f.shape, f.dtypes[0]) == (d.crs, d.transform, d.shape,
+                                                              "uint8")
+        tags = f.tags()
+    assert '"interpolated_directions": 48' in tags["DEMSHADE_FRAME"]
+    assert "interpolated between 48 directions" in tags["DEMSHADE_HORIZONS"]
+    assert "6 of 11" in tags["DEMSHADE_FRAME_NUMBER"]
+    noon = _read(out / names[5])
+    assert np.nanmin(noon) < 254 < np.nanmax(noon) + 1  # shadows and full sun
+    # --resume keeps them all; --directions 16 is other frames (a different tag)
+    res = runner.invoke(cli, [*args, "--resume"])
+    assert res.exit_code == 0 and "11 kept" in res.output, res.output
+    res = runner.invoke(cli, [*args[:-3], "-v", "--resume", "--directions", "16"])
+    assert res.exit_code == 0 and "0 kept" in res.output, res.output
+    with rasterio.open(out / names[5]) as f:
+        assert '"interpolated_directions": 16' in f.tags()["DEMSHADE_FRAME"]
+    # --quality exact redoes them as per-frame passes
+    res = runner.invoke(cli, [*args[:-3], "-v", "--resume", "--quality", "exact"])
+    assert res.exit_code == 0 and "0 kept" in res.output, res.output
+    with rasterio.open(out / names[5]) as f:
+        assert "interpolated" not in f.tags()["DEMSHADE_FRAME"]
+
+
+def test_cli_date_interpolated_over_imagery(tmp_path, runner):
+    out = tmp_path / "f"
+    res = runner.invoke(cli, ["animate", shared("rmnp_dem.tif"), "-o", str(out), "--date",
+                              "2026-06-21", "--from", "08:00", "--to", "10:00", "--every", "1h",
+                              "--tz", "-07:00", "--over", shared("rmnp_rgb.tif")])
+    assert res.exit_code == 0, res.output
+    assert sorted(os.listdir(out)) == ["frame_0001.tif", "frame_0002.tif", "frame_0003.tif"]
+    with rasterio.open(shared("rmnp_rgb.tif")) as i, rasterio.open(out / "frame_0002.tif") as f:
+        assert (f.count, f.dtypes, f.crs, f.transform) == (i.count, i.dtypes, i.crs, i.transform)
+        assert '"interpolated_directions": 48' in f.tags()["DEMSHADE_FRAME"]
+
+
+@pytest.mark.parametrize("kw", [{"rays": None}, {"lambert": True}, {"quality": "draft"}],
+                         ids=["analytic", "lambert", "draft"])
+def test_interpolated_frames_other_options_near_exact(tmp_path, kw):
+    """The analytic disc, the Lambert cosine and the draft preset take the interpolated path
+    too, near their own per-frame frames."""
+    dem = shared(DEM)
+    frames = anim.sun_path(dem, "2026-06-21", "06:00", "19:00", "1h", "-07:00")
+    e = _stack(anim.animate(dem, str(tmp_path / "e"), frames, dtype="float32", **kw)["frames"])
+    i = _stack(anim.animate(dem, str(tmp_path / "i"), frames, dtype="float32", directions=48,
+                            **kw)["frames"])
+    ok = ~np.isnan(e)
+    d = np.abs(e - i)[ok]
+    assert np.mean(d) <= 0.01 and np.mean(d > 1e-3) <= 0.03
+    if kw.get("lambert") or kw.get("rays", 10) is None:
+        assert len(np.unique(i[ok])) > 100  # continuous values, not ray counts
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--frames", "4", "--directions", "16"], "--directions goes with --date"),
+    (["--date", "2026-06-21", "--directions", "16", "--quality", "exact"], "give one of them"),
+    (["--date", "2026-06-21", "--directions", "16", "--method", "sweep"], "give one of them"),
+    (["--date", "2026-06-21", "--directions", "3"], "--directions"),
+])
+def test_directions_usage_errors(tmp_path, runner, args, msg):
+    res = runner.invoke(cli, ["animate", shared(DEM), "-o", str(tmp_path / "f"), *args])
+    assert res.exit_code == 2 and msg in res.output, res.output
+    assert not (tmp_path / "f").exists()
+
+
+def test_library_directions_refusals(tmp_path):
+    frames = anim.rotation(2, 20.0)
+    for kw in ({"directions": 2}, {"directions": 16, "quality": "exact"},
+               {"directions": 16, "method": "exact"}):
+        with pytest.raises(demshade.UsageError):
+            anim.animate(shared(DEM), str(tmp_path / "f"), frames, **kw)
+    assert not (tmp_path / "f").exists()
+
+
+def test_interpolated_frames_in_batches_equal_one_pass(tmp_path, monkeypatch):
+    """Frames whose arrays do not fit --memory-limit beside the plan are made in several
+    passes (each tracing its frames' horizons): the same frames."""
+    dem = shared(DEM)
+    frames = anim.sun_path(dem, "2026-06-21", "06:00", "18:00", "2h", "-07:00")
+    one = anim.animate(dem, str(tmp_path / "a"), frames, dtype="float32", directions=48,
+                       curvature=False)
+    monkeypatch.setattr(anim._FramePass, "frame_mb",
+                        lambda self: (self.opts.memory_mb - self.plan_mb) / 2.5)
+    many = anim.animate(dem, str(tmp_path / "b"), frames, dtype="float32", directions=48,
+                        curvature=False)
+    assert one["passes"] == 1 and many["passes"] == 4
+    a, b = _stack(one["frames"]), _stack(many["frames"])
+    ok = ~np.isnan(a)
+    assert np.mean(np.abs(a - b)[ok]) <= 0.002

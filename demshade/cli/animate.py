@@ -17,7 +17,7 @@ from .options import (
     lambert_opt,
     memory_opt,
     method_opt,
-    quality_opt,
+    quality_option,
     quiet_opt,
     rays_opt,
     sun_diameter_opt,
@@ -51,6 +51,11 @@ from .options import (
 @click.option("--tz", default=None, metavar="OFFSET|ZONE",
               help="With --date: time zone of --from/--to, -05:00 or America/Denver "
                    "(default UTC).")
+@click.option("-n", "--directions", default=None, type=click.IntRange(4, 3600),
+              help="With --date: horizons toward N azimuths 360 k / N, traced once for all "
+                   "frames, each frame counted against them interpolated (default 48; see "
+                   "README, Animate, for the error). --quality exact shades each frame "
+                   "exactly instead.")
 @click.option("--gif", type=click.Path(), default=None,
               help="Also assemble an animated GIF.")
 @click.option("--webp", type=click.Path(), default=None,
@@ -70,7 +75,9 @@ from .options import (
 @sun_diameter_opt
 @rays_opt
 @analytic_opt
-@quality_opt
+@quality_option("default = the exact trace (it traces only what the scene needs), draft = a "
+                "one-pass sweep where that is cheaper; with --date, default and draft take "
+                "interpolated horizons (--directions) and exact shades each frame exactly")
 @method_opt()
 @lambert_opt
 @zscale_opt
@@ -87,7 +94,7 @@ from .options import (
 @quiet_opt
 @click.pass_context
 def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, start, stop, every,
-            tz, gif, webp, apng, mp4, fps, size, label, over, resampling, stretch, min_light,
+            tz, directions, gif, webp, apng, mp4, fps, size, label, over, resampling, stretch, min_light,
             gamma, sun_diameter, rays, analytic, quality, method, lambert, zscale, curvature,
             band, workers, memory_limit, dtype, creation_options, resume, overwrite, verbose,
             quiet):
@@ -97,7 +104,9 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
     at 20 deg), an azimuth range, or the sun's real path over a day. Frames
     with the same azimuth share one pass; frames run in parallel; each
     frame is written atomically, so --resume after an interruption only
-    makes what is missing.
+    makes what is missing. A --date animation traces horizons toward
+    --directions azimuths once and counts every frame's sun against them
+    (as sunhours does); --quality exact shades each frame on its own.
 
     \b
     Examples:
@@ -122,7 +131,7 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
     if altitudes and not azimuths:
         raise UsageError("--altitudes goes with --azimuths (e.g. --azimuths 300:300:1)")
     if date is None:
-        for name in ("start", "stop", "every", "tz"):
+        for name in ("start", "stop", "every", "tz", "directions"):
             if src(name) != default:
                 raise UsageError(f"--{'from' if name == 'start' else 'to' if name == 'stop' else name}"
                                  " goes with --date")
@@ -130,6 +139,14 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
         raise UsageError("--altitude is for a rotation; use --altitudes with --azimuths")
     if analytic and method == "reference":
         raise UsageError("--analytic needs --method march, exact or sweep")
+    if directions is not None and (quality == "exact" or method is not None):
+        raise UsageError(f"--directions interpolates horizons; "
+                         f"{'--quality exact' if quality == 'exact' else '--method'} shades "
+                         "each frame exactly: give one of them")
+    # a day's frames share horizons traced once, unless each frame is asked exactly
+    from ..sunhours import SUN_DIRECTIONS
+    interpolated = (directions or SUN_DIRECTIONS) if date and quality != "exact" \
+        and method is None else None
     creation = parse_creation_options(creation_options)
     from ..options import resolve_options
     shading = dict(sun_diameter=sun_diameter, rays=None if analytic else rays, quality=quality,
@@ -179,7 +196,7 @@ def animate(ctx, dem, frames_dir, frames, altitude, azimuths, altitudes, date, s
             progress=progress,
             composite_kwargs=dict(resampling=resampling, stretch=stretch, min_light=min_light,
                                   gamma=gamma),
-            options=opts, **shading)
+            options=opts, directions=interpolated, **shading)
     finally:
         if bar is not None:
             bar.close()
