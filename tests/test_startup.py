@@ -208,3 +208,36 @@ def test_the_notice_is_said_once_and_only_for_demshade_kernels(monkeypatch, caps
     notice()
     notice()
     assert capsys.readouterr().err.count(base.COMPILING) == 1
+
+
+BLAS_PROBE = """
+import sys
+{setup}
+import numba.np.arraymath as am
+import scipy.linalg.cython_blas  # importable afterwards: the block is lifted
+print("BLAS", am._HAVE_BLAS, "scipy.linalg" in sys.modules)
+"""
+
+
+def _blas(setup: str) -> tuple[str, str]:
+    res = subprocess.run([sys.executable, "-c", BLAS_PROBE.format(setup=setup)],
+                         capture_output=True, text=True, check=True)
+    _, have, linalg = res.stdout.strip().splitlines()[-1].split(" ")
+    return have, linalg
+
+
+def test_a_cli_run_skips_numbas_scipy_blas_probe_and_the_library_does_not(tmp_path):
+    """A shade run from the command line loads no ``scipy.linalg`` (Numba's probe for jitted
+    ``np.dot``, about 0.2 s, is skipped; no kernel uses it); the library, imported by a
+    caller, leaves that caller's Numba as it would be without demshade."""
+    pytest.importorskip("scipy.linalg")
+    src = tmp_path / "dem.tif"
+    write_tif(src, np.arange(12.0).reshape(3, 4) * 50.0)
+    run = (f"from demshade.cli.main import cli\n"
+           f"try:\n    cli.main(['shade', {str(src)!r}, '-o', {str(tmp_path / 'o.tif')!r}, "
+           f"'-q'], prog_name='demshade')\nexcept SystemExit as e:\n    assert e.code == 0\n"
+           f"assert 'scipy.linalg' not in sys.modules")
+    assert _blas(run) == ("False", "True")
+    lib = (f"import demshade\n"
+           f"demshade.shade_file({str(src)!r}, {str(tmp_path / 'p.tif')!r})")
+    assert _blas(lib) == ("True", "True")

@@ -105,4 +105,7 @@ def cli(ctx):
     value, options that conflict), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP
     (temporary files removed, nothing partial left).
     """
+    from .. import kernels
+
+    kernels.SKIP_BLAS_PROBE = True  # a process of our own: see kernels.SKIP_BLAS_PROBE
     ctx.ensure_object(dict)

@@ -9,6 +9,17 @@
 ``local``     the ``local`` method's one-unit raytraced slope (``local_rays``)
 """
 
+import sys
+
+#: Set by the command line (a process of its own, running only demshade's kernels): Numba's
+#: start-up then skips its probe of SciPy's BLAS. ``numba.np.arraymath`` imports
+#: ``scipy.linalg`` (and with it ``numpy.f2py``) when it is first loaded, to offer ``np.dot``
+#: and the like inside jitted code, which no kernel here uses: about 0.2 s of every run
+#: where SciPy is installed (pvlib, a dependency, requires it). The library leaves a
+#: caller's Numba as it finds it.
+SKIP_BLAS_PROBE = False
+_BLAS = "scipy.linalg.cython_blas"
+
 #: Callables run (no arguments) when Numba starts compiling a kernel in this process: a
 #: cache miss (a first run, a new Numba or Python, a changed kernel), never a cache load.
 #: The library only calls them; the CLI puts its "compiling kernels" line here.
@@ -22,6 +33,8 @@ def listen_for_compiles():
     (each kernel module calls this; importing this package alone loads no Numba)."""
     if _LISTENING:
         return
+    if SKIP_BLAS_PROBE:
+        _lowerings_without_blas()
     from numba.core import event
 
     class _Compiling(event.Listener):
@@ -37,3 +50,20 @@ def listen_for_compiles():
     listener = _Compiling()
     event.register("numba:compile", listener)
     _LISTENING.append(listener)
+
+
+def _lowerings_without_blas():
+    """Import ``numba.np.arraymath`` (Numba imports it when it first loads a kernel) while
+    SciPy's BLAS module cannot be imported, so that its probe finds none at once (jitted
+    ``np.dot`` then says SciPy is missing; no kernel calls it). The block is lifted at
+    once: later imports of SciPy are untouched."""
+    if "numba.np.arraymath" in sys.modules or _BLAS in sys.modules:
+        return  # loaded already: nothing to save
+    sys.modules[_BLAS] = None  # "import scipy.linalg.cython_blas" raises ImportError
+    try:
+        import numba.np.arraymath  # noqa: F401
+    except ImportError:
+        pass  # Numba imports it again when it needs it, probe and all
+    finally:
+        if _BLAS in sys.modules and sys.modules[_BLAS] is None:
+            del sys.modules[_BLAS]
