@@ -10,7 +10,10 @@ complete and correct.
 
 Work is shared where the physics allows: frames with the same azimuth (other
 altitudes) are shaded in one pass over the data, their horizons computed once.
-Frames run in parallel, each on a share of the worker threads.
+Frames run in parallel, each on a share of the worker threads. With ``directions``
+(the CLI's ``--date`` default), every frame is counted against horizons toward that
+many azimuths, traced once for all of them by sun hours' machinery
+(:class:`_FramePass`): one pass over the data for a whole day.
 """
 
 from __future__ import annotations
