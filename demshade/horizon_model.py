@@ -74,6 +74,13 @@ LIT_LEVELS = np.array([1, 2, 4, 8, 16, 32, 64], dtype=np.int64)
 DARK_SHARE = 0.04
 #: Rows toward the sun (beyond a tile's core) that the dark proof reads.
 DARK_ROWS = 64
+#: The bounded trace builds the block pyramid (:func:`max_pyramid`, which lets a trace skip
+#: blocks under its horizon line) for its full traces only when their cells, times this,
+#: reach the read window's: the pyramid costs about 6 ns a window cell, and it saves about
+#: 3 us a full trace (exploradores mirrored to 4000^2, 512^2 tiles: at sun 135/20, 630
+#: cells a tile are left and the trace is faster without it; at 20/10, 3,900 and 200/5,
+#: 8,800, much faster with it). The answers are the same either way.
+PYRAMID_PAYS = 512
 
 
 def sweep_refusal(az: float, stray: float) -> str:
@@ -344,8 +351,13 @@ class HorizonModel:
                     self._exact(z, band, min(self.maxsearch, float(LIT_LEVELS[i]) / v),
                                 tile, out, ceil, None, near)
                     need &= ~near
-        if need.any():
-            self._exact(z, band, self.maxsearch, tile, out, ceil, pyramid, need)
+        n = int(np.count_nonzero(need))
+        if n:
+            # block skipping pays once enough cells are left for the full trace (or the
+            # pyramid is there already, from another azimuth of this tile)
+            skip = pyramid if pyramid is not None and (
+                pyramid or n * PYRAMID_PAYS >= z.size) else None
+            self._exact(z, band, self.maxsearch, tile, out, ceil, skip, need)
 
     def _dark(self, zo, g, Fi, Ff, D, v, ceil, tile) -> np.ndarray:
         """The core's cells that :func:`sweep_dark` proves are above ``ceil`` (uniform grids).
