@@ -52,11 +52,15 @@ from .tiling import Tile
 #: oracle that bench/accuracy.py and the tests compare the bounded one with. Read when a
 #: :class:`HorizonModel` is built.
 BOUNDED = True
-#: Rasters of fewer cells take the plain trace even where :data:`BOUNDED` is set: there
-#: the proofs (:func:`first_patch_under`, :func:`sweep_lit_levels`) save milliseconds and cost
-#: over a second of compiling on a first run (an empty Numba cache); the answers are the
-#: same. Read at each trace (the tests set it to 0 to run the proofs on small rasters).
-BOUNDED_MIN_CELLS = 1 << 16
+#: Runs whose horizons cover fewer cells than this (the raster's cells times
+#: :attr:`HorizonModel.traces`) take the plain trace even where :data:`BOUNDED` is set:
+#: there the proofs (:func:`first_patch_under`, :func:`sweep_lit_levels`) save at most
+#: 0.05 s a run (a single sun over 138,000 cells: 0.05 against 0.10 s; 5 % of a run's
+#: fixed cost) and cost about 3.4 s of compiling on a first run (an empty Numba cache);
+#: runs of many horizons (sun hours, the horizon command, the sky view) keep them. The
+#: answers are the same. Read at each trace (the tests set it to 0 to run the proofs on
+#: small rasters).
+BOUNDED_MIN_CELLS = 1 << 18
 _EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
 #: Widest column margin (each side) that the lit proof takes for paths that bend away from
 #: their sweep line (grids whose cell size changes with the row).
@@ -141,6 +145,11 @@ class HorizonModel:
         The sweep hands azimuths outside its proven range (:attr:`sweep_outside`) to
         the exact trace (the sky view's default); otherwise :meth:`horizon` refuses them
         (and planning refuses them before any work).
+    traces : int
+        Horizons the run traces over each tile (0 = one per azimuth here); a model
+        derived by :func:`dataclasses.replace` keeps its template's (sun hours'
+        per-direction models: every direction of the run). With the raster's cells it
+        sets whether small runs skip the proofs (:data:`BOUNDED_MIN_CELLS`).
 
     Fixed when built: ``bounded`` (the exact method runs as the bounded trace:
     :data:`BOUNDED` then), ``uniform`` (every row has the same cell size: the
@@ -162,6 +171,7 @@ class HorizonModel:
     curv: float = 0.0
     inner: int = 1
     sweep_fallback: bool = False
+    traces: int = 0
     bounded: bool = field(init=False)
     uniform: bool = field(init=False)
 
@@ -172,6 +182,7 @@ class HorizonModel:
         azs = tuple(self.azimuths)
         put = object.__setattr__  # frozen: every field is fixed here, once
         put(self, "azimuths", azs)
+        put(self, "traces", int(self.traces) or len(azs))
         put(self, "uniform", bool(np.all(dx == dx[0]) and np.all(dy == dy[0])))
         put(self, "bounded", BOUNDED and self.method == "exact")
         # per row (the proofs' bounds) and per band (the paths themselves)
@@ -309,9 +320,10 @@ class HorizonModel:
         (:meth:`_dark`) settles cells whose horizon clears ``ceil`` nearby. Only the
         remaining cells get the full trace (which starts from their near-field
         horizon). Every answer is the exact trace's: only the work
-        differs. Below :data:`BOUNDED_MIN_CELLS` cells the plain trace runs instead.
+        differs. Below :data:`BOUNDED_MIN_CELLS` cells (times :attr:`traces`) the plain
+        trace runs instead.
         """
-        if self.dx_row.size * self.ncols < BOUNDED_MIN_CELLS:
+        if self.dx_row.size * self.ncols * self.traces < BOUNDED_MIN_CELLS:
             return self._plain(z, tile, az, band, out, ceil, pyramid)
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])

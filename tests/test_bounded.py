@@ -8,6 +8,7 @@ every horizon equal (below the floor, both are the floor; above the ceiling
 only "above" matters).
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -478,3 +479,35 @@ def test_sweep_lit_covers_the_stray_of_paths_on_geographic_grids(seed):
             assert lit.mean() > 0.3
             np.testing.assert_allclose(full[lit], near_h[lit], rtol=1e-12, atol=1e-12)
     assert len(wides) >= 2  # more than the least margin
+
+
+def test_small_runs_of_one_horizon_skip_the_proofs_and_runs_of_many_keep_them(monkeypatch):
+    """Below BOUNDED_MIN_CELLS cells x traces a run takes the plain trace (no proof kernel
+    to compile on a first run); a model of many azimuths, or one derived from such a
+    template (sun hours' per-direction models), keeps the bounded trace. Same answers."""
+    monkeypatch.setattr(horizon_model, "BOUNDED_MIN_CELLS", 1 << 18)
+    calls = []
+    real = horizon_model.HorizonModel._plain
+
+    def plain(self, *a):
+        calls.append(self.traces)
+        return real(self, *a)
+
+    monkeypatch.setattr(horizon_model.HorizonModel, "_plain", plain)
+    z = spiky(300, 300, seed=2)  # 90,000 cells
+    rows, cols = z.shape
+    dx = np.full(rows, 30.0)
+    tile = Tile(0, (0, rows, 0, cols), (0, rows, 0, cols), (0, 0, 0, 0))
+    t = math.tan(math.radians(10.0))
+    one = HorizonModel(dx, dx, cols, float(np.nanmax(z)), "exact", (135.0,), t)
+    many = HorizonModel(dx, dx, cols, float(np.nanmax(z)), "exact",
+                        tuple(7.5 * k for k in range(48)), t)
+    derived = dataclasses.replace(many, azimuths=(135.0,))
+    assert (one.traces, many.traces, derived.traces) == (1, 48, 48)
+    a = one.horizon(z, tile, 135.0)
+    assert calls == [1]
+    b = derived.horizon(z, tile, 135.0)
+    c = many.horizon(z, tile, 135.0)
+    assert calls == [1]  # neither took the plain trace
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a, c)
