@@ -28,6 +28,9 @@ GeoTIFF and writes its shadows uncompressed, as demshade writes them):
     python bench/speed.py 4000 --layouts  # the mosaic (default exploradores) as 256^2 DEFLATE
                                           # tiles and as one-row uncompressed strips, 135/20
                                           # and 315/30: demshade CLI on each, vs insolation
+    python bench/speed.py --rayshader     # issue #15's rayshader case: 2000^2 Gaussian hills,
+                                          # float64 strips, --maxsearch 100, whole process,
+                                          # against ray_shade's documented 15.3 s
     python bench/speed.py 4000 --api      # smooth hills (10 m, 1.5 km relief), one-row strips:
                                           # demshade.shade(array) in a fresh process vs the CLI
                                           # on the file, curvature on (auto) and off
@@ -365,6 +368,54 @@ def api_vs_cli(n, reps, az=135.0, alt=20.0):
     return "\n".join(lines), f"speed_api_{n}"
 
 
+#: rayshader 0.37.3 ``ray_shade(hm, maxsearch = 100, lambert = FALSE)`` on this 2000^2
+#: heightmap (Gaussian hills, 10 m, float64 one-row strips as R writes them), one core, as
+#: documented in issue #15 (CRAN is unreachable from this machine, so R is not rerun here)
+RAYSHADER_S = 15.3
+
+
+def rayshader_case(reps, n=2000):
+    """Rows: issue #15's rayshader case, ``demshade shade --maxsearch 100`` whole process on
+    the 2000^2 float64 striped heightmap at rayshader's default sun (315/45) and demshade's
+    (315/20), against the documented 15.3 s; plus a 1-cell run (the fixed cost of any run)."""
+    import rasterio
+    from rasterio.transform import from_origin
+
+    t = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = os.path.join(tmp, "hm.tif"), os.path.join(tmp, "out.tif")
+        one = os.path.join(tmp, "one.tif")
+        with rasterio.open(src, "w", driver="GTiff", width=n, height=n, count=1,
+                           dtype="float64", crs="EPSG:32612", blockysize=1,
+                           transform=from_origin(4e5, 5e6, 10.0, 10.0)) as ds:
+            ds.write(hills_dem(n).astype(np.float64), 1)
+        write_dem(one, np.ones((1, 1), dtype=np.float32))
+        for rep in range(reps):
+            for alt in (45.0, 20.0) if rep % 2 == 0 else (20.0, 45.0):
+                w, c, _ = whole_process(demshade_cli(src, dst, 315.0, alt, "--maxsearch", "100"))
+                t.setdefault(alt, []).append(w)
+                t.setdefault((alt, "cpu"), []).append(c)
+            w, c, _ = whole_process(demshade_cli(one, dst, 315.0, 45.0))
+            t.setdefault("one", []).append(w)
+            t.setdefault(("one", "cpu"), []).append(c)
+    lines = [f"issue #15's rayshader case: {n}^2 Gaussian hills, 10 m, float64 one-row strips; "
+             f"demshade shade --maxsearch 100, whole process, {reps} repetitions, median "
+             f"(range); rayshader ray_shade (maxsearch 100, lambert FALSE) {RAYSHADER_S} s on "
+             f"one core as documented in the issue (not rerun: CRAN unreachable); {machine()}",
+             "", "| run | wall s | CPU s | rayshader / demshade, wall | CPU |",
+             "|---|---|---|---|---|"]
+    for alt in (45.0, 20.0):
+        w, c = t[alt], t[alt, "cpu"]
+        lines.append(f"| sun 315/{alt:g} | {spread(w)} | {spread(c)} | "
+                     f"{RAYSHADER_S / statistics.median(w):.1f}x | "
+                     f"{RAYSHADER_S / statistics.median(c):.1f}x |")
+    w, c = t["one"], t["one", "cpu"]
+    lines.append(f"| a 1-cell DEM (the fixed cost of any run) | {spread(w)} | {spread(c)} | "
+                 f"{RAYSHADER_S / statistics.median(w):.1f}x (the ceiling) | "
+                 f"{RAYSHADER_S / statistics.median(c):.1f}x |")
+    return "\n".join(lines), f"speed_rayshader_{n}"
+
+
 def run(job):
     out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(job)], capture_output=True,
                          text=True)
@@ -398,10 +449,11 @@ def main(argv):
     nl, argv = _take(argv, "--lights", 1, int)
     reps, argv = _take(argv, "--reps", 3, int)
     only, argv = _take(argv, "--only", None, str)  # "file": the file rows only (exponent runs)
-    if "--layouts" in argv or "--api" in argv:
+    if "--layouts" in argv or "--api" in argv or "--rayshader" in argv:
         n = next((int(a) for a in argv if a.isdigit()), 4000)
         text, tag = (layouts(n, mosaic or "exploradores_aster_dem.tif", reps)
-                     if "--layouts" in argv else api_vs_cli(n, reps))
+                     if "--layouts" in argv else api_vs_cli(n, reps) if "--api" in argv
+                     else rayshader_case(reps))
         print(text)
         (HERE / "results").mkdir(exist_ok=True)
         (HERE / "results" / f"{tag}.md").write_text(text + "\n")
