@@ -21,6 +21,12 @@ Everything runs on one thread (demshade ``workers=1``, r.sun ``nprocs=1``), on t
     python bench/sunhours.py --dems rmnp_dem.tif --dates 2026-06-21 --directions 16,48
     python bench/sunhours.py --no-grass -o /tmp/sunhours.md
     python bench/sunhours.py --mosaic 2000         # + a day on exploradores mirrored to 2000^2
+    python bench/sunhours.py --only-ranges --range-dems /tmp/w/rug1000.tif -o /tmp/r.md
+
+Date ranges (``--ranges 1,7,30`` days from ``--range-start``, on ``--range-dems``): CPU
+seconds of one ``sunhours --date .. --to ..`` run (each direction traced once for all
+the days, per kind of trace), and of the same days traced day by day (one day a pass:
+the traces of a run before issue #16's "horizons once"; same output bits, checked).
 """
 
 import argparse
@@ -180,8 +186,17 @@ def main():
     ap.add_argument("--no-grass", action="store_true")
     ap.add_argument("--mosaic", type=int, default=0,
                     help="also time a day on exploradores mirrored to n x n cells")
+    ap.add_argument("--ranges", default="1,7,30", help="date ranges (days) to time")
+    ap.add_argument("--range-start", default="2026-12-01")
+    ap.add_argument("--range-dems", default="exploradores_aster_dem.tif",
+                    help="DEMs (names in ../shared/data, or paths) for the ranges")
+    ap.add_argument("--only-ranges", action="store_true", help="time the date ranges only")
     ap.add_argument("-o", "--output", default=str(HERE / "results" / "sunhours.md"))
     args = ap.parse_args()
+    ranges = range_runs(args) if args.ranges else []
+    if args.only_ranges:
+        write_ranges(args.output, ranges, os.getloadavg()[0])
+        return
     load0 = os.getloadavg()[0]
     ns = [int(x) for x in args.directions.split(",")]
     grass = not args.no_grass and shutil.which("grass") is not None
@@ -259,6 +274,73 @@ def main():
                             azimuth=315, altitude=30, workers=2)
             mosaic = (n, t_day, t_sh)
     write(args.output, trade, peer, hz, mosaic, ns, (load0, os.getloadavg()[0]))
+    if ranges:
+        with open(args.output, "a") as f:
+            f.write("\n" + "\n".join(range_lines(ranges)) + "\n")
+
+
+def cpu_timed(fn, *a, **kw):
+    t = time.process_time()
+    out = fn(*a, **kw)
+    return out, time.process_time() - t
+
+
+def range_runs(args):
+    """Per DEM and range: CPU s of the run, and of the same days traced day by day."""
+    from demshade import sunhours as sh
+
+    rows = []
+    start = dt.date.fromisoformat(args.range_start)
+    for name in args.range_dems.split(","):
+        dem = name if os.path.exists(name) else str(SHARED / name)
+        with rasterio.open(dem) as ds:
+            shape = ds.shape
+        with tempfile.TemporaryDirectory() as work:
+            sun_hours_file(dem, os.path.join(work, "warm.tif"), date=str(start), workers=1,
+                           every="6h")  # (compiles, reads)
+            _, t_shade = cpu_timed(demshade.shade_file, dem, os.path.join(work, "sh.tif"),
+                                   azimuth=315, altitude=30, workers=1)
+            for days in (int(x) for x in args.ranges.split(",")):
+                to = str(start + dt.timedelta(days=days - 1))
+                a, b = os.path.join(work, "once.tif"), os.path.join(work, "daily.tif")
+                _, t_once = cpu_timed(sun_hours_file, dem, a, date=str(start), to=to,
+                                      workers=1, overwrite=True)
+                groups = sh.day_groups
+                sh.day_groups = lambda uses, room: [[d] for d in range(len(uses))]
+                try:
+                    _, t_daily = cpu_timed(sun_hours_file, dem, b, date=str(start), to=to,
+                                           workers=1, overwrite=True)
+                finally:
+                    sh.day_groups = groups
+                same = np.array_equal(read(a), read(b), equal_nan=True)
+                rows.append((os.path.basename(dem), f"{shape[0]}x{shape[1]}", str(start),
+                             days, t_once, t_daily, t_shade, same))
+                print(rows[-1], flush=True)
+    return rows
+
+
+def range_lines(ranges):
+    lines = ["## Date ranges: each direction traced once for all the days", "",
+             "CPU seconds, one thread (`sunhours --date START --to ...`, default path, "
+             "10-minute steps). Day by day: the same run with one day a pass (each day "
+             "traces its own directions: the cost before the traces were shared); same "
+             "output, bit for bit. Shade runs: a single-sun `shade` (315 / 30) of the DEM.",
+             "", "| DEM | cells | from | days | CPU s | per day | day by day CPU s | speed-up | "
+             "shade runs a day | same bits |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, shape, start, days, t_once, t_daily, t_shade, same in ranges:
+        lines.append(f"| {name.removesuffix('.tif')} | {shape} | {start} | {days} | "
+                     f"{t_once:.1f} | {t_once / days:.2f} | {t_daily:.1f} | "
+                     f"{t_daily / t_once:.1f}x | {t_once / days / t_shade:.1f} | "
+                     f"{'yes' if same else 'NO'} |")
+    return lines
+
+
+def write_ranges(path, ranges, load):
+    lines = ["# Sun hours over date ranges (bench/sunhours.py --only-ranges)", "",
+             f"Load average at the end: {load:.1f} (2 cores; CPU times).", "",
+             *range_lines(ranges)]
+    pathlib.Path(path).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def write(path, trade, peer, hz, mosaic, ns, load):

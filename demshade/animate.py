@@ -438,7 +438,8 @@ class _FramePass:
             self.stats, self.has_nan = dem_stats(grid_dem, opts.zscale, dem)
             self.plan, compute = sh._builder(path, shading, False, directions, None)(
                 self.shape, self.cells, self.stats)
-        self.directions, steps = compute.days[0]
+        self.compute = compute
+        steps = compute.days[0][1]
         self.lit = dict(zip(self.lit, (ls for ls, _ in steps), strict=True))
         self.model = compute.model
         self.plan_mb = self.plan.memory_mb
@@ -456,17 +457,13 @@ class _FramePass:
         from concurrent.futures import ThreadPoolExecutor
 
         from . import sunhours as sh
-        from .engine import checker, checkpoint
+        from .engine import checker
         from .runners import count_shadow
 
         r0, r1, c0, c1 = tile.core_in_read
         hole = np.isnan(z[r0:r1, c0:c1])
-        pyramid = []
-        tangents = {}
-        for k, (h, ceil) in self.directions.items():
-            checkpoint()  # a cancelled run stops between kernel calls
-            tangents[k] = h.horizon(z, tile, h.azimuths[0], ceil, pyramid)
-        shared = sh.Interpolated(tangents, self.n) if tangents else None
+        traces, days = self.compute.passes[0]
+        (_, shared), = self.compute.horizons(z, tile, traces, days, [])
         encode = writing.to_uint8 if self.dtype == "uint8" else None
         lambert = self.opts.lambert
         check = checker()

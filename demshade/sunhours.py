@@ -19,16 +19,21 @@ Two ways to get each step's lit fraction:
   step whose sun stands at azimuth ``a = (1 - t) a_k + t a_k+1`` sees the horizon
   ``(1 - t) g_k + t g_k+1`` (angles interpolated linearly in azimuth, as ``r.sun`` does
   with ``r.horizon``'s rasters), and its disc is counted against it as ``shade`` would.
-  Each direction is traced once a day, only between the lowest ray of that day's suns
-  next to it and the horizon that hides them whatever the neighbour holds (:func:`clamps`;
-  below, a horizon is reported as the floor; above, as some value over the ceiling), and
-  only the directions bracketing the day's azimuths: so a run over several days is
-  exactly the mean of its days, and a tiled run equals an untiled one. A direction
-  whose floor lies under :data:`SWEEP_BELOW` degrees (the sun low beside it: few cells
+  Each day needs a direction only between the lowest ray of that day's suns next to it
+  and the horizon that hides them whatever the neighbour holds (:func:`clamps`; below, a
+  horizon is reported as the floor; above, as some value over the ceiling), and only the
+  directions bracketing the day's azimuths. A run over several days traces each
+  direction once for all of them (per kind of trace: see below), at the lowest of their
+  floors and the highest of their ceilings, and each day sees it at its own floor
+  (:func:`at_floor`): so it is bit for bit the mean of its days each traced alone, and a
+  tiled run equals an untiled one. A direction whose floor lies under
+  :data:`SWEEP_BELOW` degrees (the sun low beside it: few cells
   can be proven lit, and traces run far) takes its whole horizon from the O(n) sweep
   (one pass, the near field exact), where the sweep's range allows (every azimuth on
   uniform grids, north-south dominant ones on geographic grids) and the default method
-  and unlimited reach are asked for; the others, the bounded exact trace. The steps'
+  and unlimited reach are asked for; the others, the bounded exact trace (the choice is
+  each day's: a direction on the sweep some days and on the bounded trace on others is
+  traced once each way). The steps'
   rays are then counted against the interpolated angles in one pass over the cells
   (:func:`demshade.kernels.sunhours.count_sun_rays`).
 """
@@ -169,25 +174,57 @@ class Interpolated:
     """Horizons toward any azimuth, interpolated in angle between those of the
     directions ``360 k / N`` around it (duck-types :meth:`HorizonModel.horizon` for
     :class:`~demshade.shader.ShadowModel`). ``tangents`` maps direction ``k`` to its
-    horizon tangents over one tile's core; ``stack`` holds their angles (radians), one
-    slice per direction (``slot[k]``), ``angles[k]`` the same slices by direction."""
+    horizon tangents over one tile's core, traced at a floor at or under ``floors[k]``
+    (a tangent; none: the trace's own): each direction is seen at that floor
+    (:func:`at_floor`: ``max(h, floor)``, NaN kept), which is what a trace at that floor
+    reports. ``stack`` holds the angles (radians), one slice per direction
+    (``slot[k]``), ``angles[k]`` the same slices by direction."""
 
-    def __init__(self, tangents: dict, n: int):
-        self.tangents = tangents
+    def __init__(self, tangents: dict, n: int, floors: dict | None = None):
+        self.raw = tangents
+        self.floors = dict(floors or {})
         keys = sorted(tangents)
         shape = np.shape(tangents[keys[0]]) if keys else (0, 0)
         self.stack = np.empty((len(keys), *shape))
         self.slot = {k: s for s, k in enumerate(keys)}
         for k, s in self.slot.items():
-            np.arctan(tangents[k], out=self.stack[s])
+            f = self.floors.get(k)
+            if f is None:
+                np.arctan(tangents[k], out=self.stack[s])
+            else:
+                np.arctan(at_floor(tangents[k], f, out=self.stack[s]), out=self.stack[s])
         self.angles = {k: self.stack[s] for k, s in self.slot.items()}
         self.n = n
+        self._at_floor = {}
+
+    def tangent(self, k: int) -> np.ndarray:
+        """Direction ``k``'s horizon tangents at its floor."""
+        f = self.floors.get(k)
+        if f is None:
+            return self.raw[k]
+        if k not in self._at_floor:
+            self._at_floor[k] = at_floor(self.raw[k], f)
+        return self._at_floor[k]
 
     def horizon(self, z, tile, az, ceil=math.inf, pyramid=None):
         j, t = bracket(az, self.n)
         if t == 0.0:
-            return self.tangents[j]
+            return self.tangent(j)
         return np.tan((1.0 - t) * self.angles[j] + t * self.angles[(j + 1) % self.n])
+
+
+def at_floor(h: np.ndarray, floor: float, out: np.ndarray | None = None) -> np.ndarray:
+    """Horizon tangents ``h`` traced at a floor ``f' <= floor`` as a trace at ``floor``
+    reports them: ``max(h, floor)``, NaN (nodata) kept.
+
+    A trace starts at its floor and keeps the largest value it meets; what it meets
+    beyond the reach that ``floor`` allows lies under ``floor`` (that reach is where
+    even the highest elevation is seen under it), so ``max(floor, trace at f')`` is the
+    trace at ``floor`` (the proofs of the bounded trace only spare work: its answers are
+    the trace's). Floors are never negative (rays at or under altitude 0 never count),
+    so no ``-0.0`` reaches here where the trace at ``floor`` would give ``0.0``.
+    """
+    return np.maximum(h, floor, out=out)
 
 
 def bracket(az: float, n: int) -> tuple[int, float]:
@@ -196,6 +233,19 @@ def bracket(az: float, n: int) -> tuple[int, float]:
     x = (az % 360.0) * n / 360.0
     k = math.floor(x)
     return k % n, x - k
+
+
+def directions_of(lights: list, n: int) -> set:
+    """The directions that the interpolated horizons toward these LightSets' azimuths
+    read (both around each azimuth; one where it falls on a direction)."""
+    out = set()
+    for ls in lights:
+        for az in ls.azimuths:
+            k, t = bracket(az, n)
+            out.add(k)
+            if t > 0:
+                out.add((k + 1) % n)
+    return out
 
 
 def clamps(day: list, n: int) -> dict:
@@ -234,40 +284,80 @@ def clamps(day: list, n: int) -> dict:
 
 class SunHours:
     """Per tile: hours of direct sun per day, summed over the steps' shade passes, day by
-    day (each day's horizons traced for that day's suns alone: a run over several days
-    is exactly the mean of its days)."""
+    day. Interpolated, the days are grouped into passes (:attr:`passes`: all of them,
+    unless ``--memory-limit`` asks for fewer at once); in a pass each direction is traced
+    once for all its days (per kind of trace they take: sweep or bounded), at the lowest
+    floor and the highest ceiling of those days, and each day sees it at its own floor
+    (:func:`at_floor`): the very values a trace for that day alone gives, up to its
+    ceiling (beyond it every ray of the day is hidden either way). So a run over several
+    days is bit for bit the mean of its days, each traced alone."""
 
-    def __init__(self, days, n, tick, build_model, inner=1):
-        self.days = days  # per day: (directions or None, [(LightSet, horizons or None)])
+    def __init__(self, days, n, tick, build_model, inner=1, passes=None):
+        # per day: (directions or None, [(LightSet, horizons or None)]); directions:
+        # {k: (trace key, the day's floor tangent)}
+        self.days = days
+        # per pass: ({trace key: (HorizonModel at its floor, ceiling)}, [day indices])
+        self.passes = passes if passes is not None else [({}, list(range(len(days))))]
         self.n = n
         self.tick = tick
         self.model = build_model  # (LightSet, horizons) -> ShadowModel
         self.inner = inner  # threads for one tile's ray counts (fewer tiles than workers)
 
     def __call__(self, z, tile):
+        return self.hours(z, tile).astype(np.float32)[None]
+
+    def hours(self, z, tile) -> np.ndarray:
+        """The tile's core's hours of sun per day (float64, NaN = nodata)."""
         r0, r1, c0, c1 = tile.core_in_read
         acc = np.zeros((r1 - r0, c1 - c0))
         pyramid = []  # shared by every trace of this tile (built by the first that needs it)
-        for directions, steps in self.days:
-            shared = None
-            if directions is not None:
-                tangents = {}
-                for k, (h, ceil) in directions.items():
-                    checkpoint()  # a cancelled run stops between kernel calls
-                    tangents[k] = h.horizon(z, tile, h.azimuths[0], ceil, pyramid)
-                shared = Interpolated(tangents, self.n)
-                if steps and all(light.groups[0] is not None for light, _ in steps):
+        for traces, days in self.passes:
+            for d, shared in self.horizons(z, tile, traces, days, pyramid):
+                steps = self.days[d][1]
+                if shared is not None and steps and \
+                        all(light.groups[0] is not None for light, _ in steps):
                     acc += self._counted_rows(shared, steps)
                     for _ in steps:
                         self.tick()
                     continue
-            for light, horizons in steps:
-                model = self.model(light, shared if shared is not None else horizons)
-                acc += light.lights[0].weight * model.shade_tile(z, tile)  # its lit share
-                self.tick()
+                for light, horizons in steps:
+                    model = self.model(light, shared if shared is not None else horizons)
+                    acc += light.lights[0].weight * model.shade_tile(z, tile)  # its lit share
+                    self.tick()
         acc[np.isnan(z[r0:r1, c0:c1])] = np.nan
-        return acc.astype(np.float32)[None]
+        return acc
 
+    def horizons(self, z, tile, traces: dict, days: list, pyramid: list, only=None):
+        """``(d, Interpolated or None)`` for each day ``d`` of ``days`` in turn (None: the
+        exact path, whose steps carry their own horizons). Each of ``traces`` is traced
+        over the tile when the first day needs it and dropped after the last; ``only``
+        (a set of directions) limits each day to those directions."""
+        last = {}
+        for i, d in enumerate(days):
+            directions = self.days[d][0] or {}
+            for k, (key, _) in directions.items():
+                if only is None or k in only:
+                    last[key] = i
+        traced = {}
+        for i, d in enumerate(days):
+            directions = self.days[d][0]
+            if directions is None:
+                yield d, None
+                continue
+            tangents, floors = {}, {}
+            for k, (key, floor) in directions.items():
+                if only is not None and k not in only:
+                    continue
+                if key not in traced:
+                    checkpoint()  # a cancelled run stops between kernel calls
+                    h, ceil = traces[key]
+                    traced[key] = h.horizon(z, tile, h.azimuths[0], ceil, pyramid)
+                tangents[k] = traced[key]
+                if floor != traces[key][0].tan_low:
+                    floors[k] = floor
+            yield d, Interpolated(tangents, self.n, floors)
+            for key in [key for key, j in last.items() if j == i]:
+                del traced[key]
 
     def _counted_rows(self, shared: Interpolated, steps: list) -> np.ndarray:
         """:meth:`_counted` over the tile, in bands of rows on ``inner`` threads (the
@@ -355,6 +445,40 @@ def count_arrays(shared: Interpolated, steps: list) -> tuple:
             np.array([r for _, r in classes.values()], dtype=i64))
 
 
+def day_groups(uses: list, room: float) -> list:
+    """Consecutive days whose traces are held together: ``uses[d]`` holds day ``d``'s
+    trace keys; a pass of days holds at most all their distinct traces, ``room``
+    core-sized float64 arrays of a tile (each day's own angles beside them, as a day
+    alone holds them); a day that alone needs more still makes a pass of its own."""
+    groups, keys = [], set()
+    for d, use in enumerate(uses):
+        more = keys | set(use)
+        if groups and len(more) > room:
+            groups.append([d])
+            keys = set(use)
+        else:
+            if not groups:
+                groups.append([])
+            groups[-1].append(d)
+            keys = more
+    return groups
+
+
+def shared_traces(uses: list, days: list) -> dict:
+    """``{key: (HorizonModel, ceiling)}``: one trace per key for ``days``, at the lowest
+    of their floors and the highest of their ceilings (``uses[d][key] = (model, floor,
+    ceiling)``: what day ``d`` alone would trace)."""
+    spec = {}
+    for d in days:
+        for key, (h, f, c) in uses[d].items():
+            if key in spec:
+                h0, f0, c0 = spec[key]
+                spec[key] = (h0, min(f0, f), max(c0, c))
+            else:
+                spec[key] = (h, f, c)
+    return {key: (h.with_floor(f), c) for key, (h, f, c) in spec.items()}
+
+
 def shading_options(sun_diameter, rays, maxsearch, quality, method, zscale, curvature, tile_size,
              workers, memory_limit, directions):
     directions_azimuths(directions)
@@ -438,18 +562,35 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
             return ShadowModel(light, horizons, cells.dx, cells.dy, template.zmax, plan.step,
                                opts.maxsearch, plan.curv, False)
 
-        work = []
+        work, uses = [], []
         for day, used_day in zip(probe, days, strict=True):
             sets = day if plan.method == "exact" else \
                 [LightSet(ls.lights, plan.method, rays) for ls in day]
             if exact:
                 work.append((None, [(ls, horizon_model(ls.azimuths, ls.tan_low))
                                     for ls in sets]))
-            else:
-                work.append(({k: (horizon_model((360.0 * k / n,), f, use_sweep(f)), c)
-                              for k, (f, c) in used_day.items()}, [(ls, None) for ls in sets]))
+                continue
+            # each direction's trace as this day alone would run it (its kind from the
+            # day's floor); days that agree on the kind share one trace
+            dirs, use = {}, {}
+            for k, (f, c) in used_day.items():
+                h = horizon_model((360.0 * k / n,), f, use_sweep(f))
+                dirs[k] = ((k, h.kind), f)
+                use[k, h.kind] = (h, f, c)
+            work.append((dirs, [(ls, None) for ls in sets]))
+            uses.append(use)
+        if exact:
+            passes = [({}, list(range(len(work))))]
+        else:
+            # the traces held at once: the plan's one horizon per direction, and more
+            # within --memory-limit (one day at a time always runs, as a day alone does)
+            core = max((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in plan.tiles)
+            conc = max(1, min(plan.workers, len(plan.tiles)))
+            room = (opts.memory_mb - plan.memory_mb - tables) * 2 ** 20 / (8.0 * core * conc)
+            passes = [(shared_traces(uses, group), group)
+                      for group in day_groups(uses, room + len(used))]
         tick = Ticker(len(plan.tiles) * max(1, len(steps)), progress)
-        return plan, SunHours(work, n, tick, build_model, plan.inner)
+        return plan, SunHours(work, n, tick, build_model, plan.inner, passes)
 
     return build
 

@@ -519,3 +519,142 @@ def test_ray_count_kernel_equals_the_oracle_on_real_horizons(tmp_path):
             results[name] = ds.read(1)
     assert seen and all(seen)
     assert_bits(results["kernel"].astype(np.float64), results["oracle"].astype(np.float64))
+
+
+# -- several days: each direction traced once, bit for bit the days traced alone --------
+
+RUGGED_PLACE = (-73.5, -46.6)
+
+
+def run_builder(zm, path, n=48, rays=10, **kw):
+    """Sun hours over ``zm`` (metres, 30 m cells) for ``path`` through sun hours' own
+    builder, tile by tile: the float64 sum before the float32 cast, and the compute."""
+    from demshade.dataarray import Stats
+    from demshade.planning import cellsizes_from_arg
+    from demshade.sunhours import _builder, shading_options
+
+    opts = dict(sun_diameter=0.533, rays=rays, maxsearch=None, quality="default",
+                method=None, zscale=1.0, curvature=None, tile_size=None, workers=1,
+                memory_limit=None)
+    opts.update(kw)
+    shading = shading_options(**opts, directions=n)
+    plan, compute = _builder(path, shading, False, n, None)(
+        zm.shape, cellsizes_from_arg((30.0, 30.0), zm.shape[0]), Stats(zm))
+    out = np.full(zm.shape, np.nan)
+    for tile in plan.tiles:
+        a, b, c, d = tile.read
+        r0, r1, c0, c1 = tile.core
+        out[r0:r1, c0:c1] = compute.hours(zm[a:b, c:d], tile)
+    return out, compute
+
+
+def days_alone(zm, path, **kw):
+    """The oracle of a run over several days: each day of ``path`` run alone (its own
+    floors, ceilings, choice of trace and traces), its steps weighted as the range weighs
+    them (``step_hours / days``: a one-day path of ``step_hours / days``), the days'
+    float64 sums added in day order, as the range's run adds them."""
+    from demshade.sunhours import SunPath
+
+    total = None
+    p = path.per_day
+    for d in range(path.days):
+        one = SunPath(path.azimuths[d * p:(d + 1) * p], path.altitudes[d * p:(d + 1) * p],
+                      path.step_hours / path.days, 1)
+        assert one.lights(0.533, 10)[0][0].lights[0].weight == \
+            path.lights(0.533, 10)[d][0].lights[0].weight
+        hours, _ = run_builder(zm, one, **kw)
+        total = hours if total is None else total + hours
+    return total
+
+
+@pytest.fixture
+def spy_traces(monkeypatch):
+    """Every horizon traced: ``(tile index, azimuth, kind, floor)``."""
+    from demshade.horizon_model import HorizonModel
+
+    seen = []
+    horizon = HorizonModel.horizon
+
+    def spy(self, z, tile, az, *a, **k):
+        seen.append((tile.index, az, self.kind, self.tan_low))
+        return horizon(self, z, tile, az, *a, **k)
+
+    monkeypatch.setattr(HorizonModel, "horizon", spy)
+    return seen
+
+
+def rugged_with_holes():
+    z = rough_terrain(120, 120, seed=5, relief=1000.0) + 300.0
+    z[40:43, 70:74] = np.nan
+    return z
+
+
+@pytest.mark.parametrize("start, days, rays", [("2026-03-15", 10, 10),
+                                               ("2026-06-19", 4, None)])
+def test_several_days_are_the_days_alone_bit_for_bit(spy_traces, start, days, rays):
+    # 10 days across the March equinox at 46.6 S (directions whose floor crosses 20 deg
+    # switch between the sweep and the bounded trace), counted rays; 4 days of the
+    # analytic disc around the June solstice (the sun's columns through the shade path)
+    from demshade.sunhours import SunPath
+
+    zm = rugged_with_holes()
+    dates = dates_of(start, str(dt.date.fromisoformat(start) + dt.timedelta(days=days - 1)))
+    path = SunPath.over(*RUGGED_PLACE, dates, "30min")
+    want = days_alone(zm, path, rays=rays)
+    alone = list(spy_traces)
+    spy_traces.clear()
+    got, compute = run_builder(zm, path, rays=rays)
+    assert_bits(got, want)
+    # one trace per direction and kind (one tile here), far fewer than day by day
+    traced = [(az, kind) for _, az, kind, _ in spy_traces]
+    assert len(traced) == len(set(traced))
+    assert len(traced) < 0.5 * len(alone)
+    assert len(compute.passes) == 1
+    keys = {key for dirs, _ in compute.days for key, _ in dirs.values()}
+    assert len(traced) == len(keys)
+    if rays is not None:
+        # some direction takes the sweep on some days and the bounded trace on others:
+        # traced once per kind, each day its own kind (as the days alone)
+        kinds = {}
+        for az, kind in traced:
+            kinds.setdefault(az, set()).add(kind)
+        assert any(k == {"sweep", "bounded"} for k in kinds.values())
+        assert sorted({(az, kind) for _, az, kind, _ in alone}) == sorted(set(traced))
+    # the public function: the same sum, as float32, NaN where nodata
+    pub = demshade.sun_hours(zm, cellsize=(30.0, 30.0), lonlat=RUGGED_PLACE, date=dates[0],
+                             to=dates[-1], every="30min", rays=rays, workers=1)
+    assert_bits(pub.astype(np.float64), want.astype(np.float32).astype(np.float64))
+    assert np.isnan(pub[41, 71]) and np.isfinite(pub[:40]).all()
+
+
+def test_several_days_tiled_grouped_and_threaded_are_the_same_bits(monkeypatch, spy_traces):
+    from demshade import sunhours as sh
+    from demshade.sunhours import SunPath
+
+    zm = rugged_with_holes()
+    path = SunPath.over(*RUGGED_PLACE, dates_of("2026-03-17", "2026-03-22"), "30min")
+    want, _ = run_builder(zm, path)
+    spy_traces.clear()
+    tiled, compute = run_builder(zm, path, tile_size=48, workers=2)
+    assert len(compute.passes) == 1 and len({t for t, *_ in spy_traces}) > 4
+    for t in {t for t, *_ in spy_traces}:
+        per_tile = [(az, kind) for i, az, kind, _ in spy_traces if i == t]
+        assert len(per_tile) == len(set(per_tile))
+    assert_bits(tiled, want)
+    # days in passes of two (what a tight --memory-limit does): the same bits
+    monkeypatch.setattr(sh, "day_groups",
+                        lambda uses, room: [[d for d in range(len(uses))][i:i + 2]
+                                            for i in range(0, len(uses), 2)])
+    paired, compute = run_builder(zm, path)
+    assert len(compute.passes) == 3
+    assert_bits(paired, want)
+
+
+def test_day_groups_hold_what_fits():
+    from demshade.sunhours import day_groups
+
+    uses = [{1: 0, 2: 0}, {2: 0, 3: 0}, {3: 0, 4: 0, 5: 0}, {5: 0}, {9: 0}]
+    assert day_groups(uses, 100) == [[0, 1, 2, 3, 4]]
+    # days 0-1: 3 traces; days 2-3: 3
+    assert day_groups(uses, 3) == [[0, 1], [2, 3], [4]]
+    assert day_groups(uses, 0) == [[0], [1], [2], [3], [4]]  # a day alone always runs
