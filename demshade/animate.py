@@ -223,10 +223,12 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
 
     ``directions=N`` makes the frames from horizons toward ``N`` azimuths ``360 k / N``,
     traced once for all the frames by sun hours' machinery (:mod:`demshade.sunhours`:
-    each direction only between its floor and ceiling for these suns), each frame's rays
-    counted against the horizon interpolated in angle between the two directions around
-    its azimuth, exactly as sun hours counts a step (see README, Animate, for the error
-    against per-frame passes). ``None`` (the default) shades each frame exactly, as
+    each direction only between its floor and ceiling for the suns of all ``frames``,
+    made now or kept, and only the directions the frames made now need), each frame's
+    rays counted against the horizon interpolated in angle between the two directions
+    around its azimuth, exactly as sun hours counts a step (see README, Animate, for the
+    error against per-frame passes): a frame's bits do not depend on which others are
+    made with it (``resume``). ``None`` (the default) shades each frame exactly, as
     ``shade`` does; the interpolated path takes the horizon methods' presets only
     (``method`` None, ``quality`` default or draft).
     """
@@ -374,16 +376,18 @@ def _interpolated_frames(dem: str, frames: list[Frame], ks: list[int], paths: li
     from .composite import composite_file
 
     batches = [ks]
-    first = _FramePass(dem, frames, ks, opts, shade_kwargs, directions, band, dtype)
-    per_frame = first.frame_mb()
-    room = opts.memory_mb - first.plan_mb
+    # the horizons' floors, ceilings and kinds (and the plan) come from every frame of the
+    # command, made or kept: a frame's bits do not depend on which others are made with it
+    # (a --resume, or the batches below); only the directions the frames made need are traced
+    fp = _FramePass(dem, frames, opts, shade_kwargs, directions, band, dtype)
+    per_frame = fp.frame_mb()
+    room = opts.memory_mb - fp.plan_mb
     if per_frame * len(ks) > room:
         size = max(1, int(room // per_frame)) if room > 0 else 1
         batches = [ks[i:i + size] for i in range(0, len(ks), size)]
     made = [0]
-    for n, batch in enumerate(batches):
-        fp = first if n == 0 and len(batches) == 1 else \
-            _FramePass(dem, frames, batch, opts, shade_kwargs, directions, band, dtype)
+    for batch in batches:
+        fp.ks = batch
 
         def tick(done, total, batch=batch):
             if progress is not None:
@@ -412,20 +416,20 @@ def _interpolated_frames(dem: str, frames: list[Frame], ks: list[int], paths: li
 
 
 class _FramePass:
-    """One pass of interpolated frames over the DEM: the plan of sun hours' machinery
-    (:func:`demshade.sunhours._builder`) for these frames' suns as one "day", and per tile
-    the directions' horizons, then every frame from them."""
+    """Interpolated frames over the DEM: the plan of sun hours' machinery
+    (:func:`demshade.sunhours._builder`) for all the frames' suns as one "day" (their
+    floors, ceilings and kinds of trace), and per tile the horizons of the directions that
+    the frames :attr:`ks` (those made in a pass over the data) need, then those frames."""
 
-    def __init__(self, dem, frames, ks, opts, shade_kwargs, directions, band, dtype):
+    def __init__(self, dem, frames, opts, shade_kwargs, directions, band, dtype):
         from . import sunhours as sh
         from .grid import cell_sizes
         from .runners import dem_stats
 
         self.src, self.band, self.dtype, self.opts, self.n = dem, band, dtype, opts, directions
-        self.ks = ks
+        self.frames = frames
         d = opts.sun.sun_diameter
-        path = sh.SunPath([frames[k].azimuth for k in ks], [frames[k].altitude for k in ks],
-                          1.0, 1)
+        path = sh.SunPath([f.azimuth for f in frames], [f.altitude for f in frames], 1.0, 1)
         shading = dict(sun_diameter=d, rays=opts.rays, maxsearch=shade_kwargs.get("maxsearch"),
                        quality=shade_kwargs.get("quality", "default"), method=None,
                        zscale=opts.zscale, curvature=shade_kwargs.get("curvature"),
@@ -443,8 +447,22 @@ class _FramePass:
         self.lit = dict(zip(self.lit, (ls for ls, _ in steps), strict=True))
         self.model = compute.model
         self.plan_mb = self.plan.memory_mb
-        self.lights = with_lights(opts, [(frames[k].azimuth, frames[k].altitude) for k in ks],
-                                  1).lights
+        self.ks = range(len(frames))
+
+    @property
+    def ks(self) -> list:
+        """The frames (indices into all the frames) that a pass over the data makes."""
+        return self._ks
+
+    @ks.setter
+    def ks(self, ks):
+        from . import sunhours as sh
+
+        self._ks = list(ks)
+        lit = [self.lit[k] for k in self._ks if self.lit.get(k) is not None]
+        self.only = sh.directions_of(lit, self.n)
+        self.lights = with_lights(self.opts, [(self.frames[k].azimuth, self.frames[k].altitude)
+                                              for k in self._ks], 1).lights
 
     def frame_mb(self) -> float:
         """MB each frame holds while the tiles in flight (one per worker) wait to be
@@ -463,7 +481,7 @@ class _FramePass:
         r0, r1, c0, c1 = tile.core_in_read
         hole = np.isnan(z[r0:r1, c0:c1])
         traces, days = self.compute.passes[0]
-        (_, shared), = self.compute.horizons(z, tile, traces, days, [])
+        (_, shared), = self.compute.horizons(z, tile, traces, days, [], self.only)
         encode = writing.to_uint8 if self.dtype == "uint8" else None
         lambert = self.opts.lambert
         check = checker()
@@ -501,9 +519,9 @@ class _FramePass:
         inner = self.plan.inner
         if inner > 1 and len(self.ks) > 1:
             with ThreadPoolExecutor(inner) as pool:
-                done = list(pool.map(frame, range(len(self.ks))))
+                done = list(pool.map(frame, self.ks))
         else:
-            done = [frame(i) for i in range(len(self.ks))]
+            done = [frame(i) for i in self.ks]
         return [a for a, _ in done], [c for _, c in done]
 
     def write(self, outs: list, creation_options, tags: dict, progress) -> object:

@@ -1,5 +1,6 @@
 """Animate: frames equal single shade runs, shared passes, resume, sun path, GIF/WebP/APNG/MP4."""
 
+import math
 import os
 
 import numpy as np
@@ -342,3 +343,52 @@ def test_interpolated_frames_in_batches_equal_one_pass(tmp_path, monkeypatch):
     a, b = _stack(one["frames"]), _stack(many["frames"])
     ok = ~np.isnan(a)
     assert np.mean(np.abs(a - b)[ok]) <= 0.002
+
+
+def test_date_resume_writes_the_frames_of_an_uninterrupted_run(tmp_path, runner, monkeypatch):
+    """The interpolated frames' floors, ceilings and kinds of trace come from every frame of
+    the command: frames redone by --resume (or made in several batches) are the
+    uninterrupted run's, bit for bit, though the frames redone alone would put some
+    direction on another trace (the bounded one, where the whole day's low sun beside it
+    takes the sweep)."""
+    from demshade import sunhours as sh
+
+    from conftest import rough_terrain, write_tif
+
+    z = (rough_terrain(120, 120, seed=5, relief=1000.0) + 300.0).astype("float32")
+    dem = write_tif(tmp_path / "dem.tif", z)  # UTM 12N, 30 m
+    when = ["--date", "2026-03-20", "--from", "06:00", "--to", "18:00", "--every", "20min",
+            "--tz", "-07:00"]
+    args = ["animate", dem, *when, "--dtype", "float32", "-q"]
+    whole = tmp_path / "whole"
+    res = runner.invoke(cli, [*args, "-o", str(whole)])
+    assert res.exit_code == 0, res.output
+    names = sorted(os.listdir(whole))
+    want = {n: _read(whole / n) for n in names}
+    frames = anim.sun_path(dem, *when[1::2])
+    assert len(frames) == len(names) == 37
+    # the frames to redo: those over 20 deg beside a direction whose floor, over the whole
+    # day, is under 20 deg (the sweep's) and over it for them alone (the bounded trace's)
+    path = sh.SunPath([f.azimuth for f in frames], [f.altitude for f in frames], 1.0, 1)
+    lit = dict(path.lit_steps(0.533, 10)[0])
+    every = sh.clamps(list(lit.values()), 48)
+    low = math.tan(math.radians(sh.SWEEP_BELOW))
+    redo = [k for k, ls in lit.items() if frames[k].altitude > sh.SWEEP_BELOW and any(
+        every[j][0] < low for j in sh.directions_of([ls], 48))]
+    redo = sorted(set(redo[:3] + redo[-3:]))
+    alone = sh.clamps([lit[k] for k in redo], 48)
+    assert any(every[j][0] < low <= alone[j][0] for j in alone)
+    for k in redo:
+        os.remove(whole / names[k])
+    res = runner.invoke(cli, [*args, "-o", str(whole), "--resume", "-v"])
+    assert res.exit_code == 0 and f"{len(names) - len(redo)} kept" in res.output, res.output
+    for n in names:
+        np.testing.assert_array_equal(_read(whole / n).view(np.uint32), want[n].view(np.uint32))
+    # made in batches of a few frames (a tight --memory-limit): the same frames
+    monkeypatch.setattr(anim._FramePass, "frame_mb", lambda self: 1e9)
+    batches = tmp_path / "batches"
+    res = runner.invoke(cli, [*args, "-o", str(batches)])
+    assert res.exit_code == 0, res.output
+    for n in names:
+        np.testing.assert_array_equal(_read(batches / n).view(np.uint32),
+                                      want[n].view(np.uint32))
