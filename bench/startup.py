@@ -14,6 +14,7 @@ machine) are medians.
 """
 
 import argparse
+import json
 import os
 import pathlib
 import shutil
@@ -24,6 +25,9 @@ import tempfile
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+from speed import INSOLATION_FILE, has_insolation  # noqa: E402
+
 SAMPLE = ROOT / "sample_data"
 #: sample DEMs for the warm/cold rows: (file, extra shade options, what it is)
 DEMS = [("rmnp_dem.tif", ["--altitude", "20"], "187 x 152, geographic"),
@@ -93,8 +97,13 @@ def main(argv=None):
         }
         dems = {name: [*ds, "shade", str(SAMPLE / name), "-o", str(out), "-q", "--overwrite",
                        *opts] for name, opts, _ in DEMS}
+        # insolation (hard shadows, Numba too) on the same DEMs and sun (315/20), whole
+        # process, where it is installed: its own warm and cold start beside demshade's
+        peer = {name: [sys.executable, "-c", INSOLATION_FILE, json.dumps(
+            {"src": str(SAMPLE / name), "dst": str(work / "ins.tif"), "azimuth": 315.0,
+             "altitude": 20.0})] for name, _, _ in DEMS} if has_insolation() else {}
         warm_env = {**env, "NUMBA_CACHE_DIR": str(warm_cache)}
-        for cmd in (quick["demshade shade (1 cell, warm)"], *dems.values()):
+        for cmd in (quick["demshade shade (1 cell, warm)"], *dems.values(), *peer.values()):
             run(cmd, warm_env, work)  # fills the warm cache (and the OS's file cache)
         times = {}
         for _ in range(args.repeat):
@@ -107,6 +116,12 @@ def main(argv=None):
                 times.setdefault((name, "cold"), []).append(
                     run(cmd, {**env, "NUMBA_CACHE_DIR": str(cold)}, work))
                 times.setdefault((name, "warm"), []).append(run(cmd, warm_env, work))
+                if name in peer:
+                    shutil.rmtree(cold, ignore_errors=True)
+                    times.setdefault((name, "peer cold"), []).append(
+                        run(peer[name], {**env, "NUMBA_CACHE_DIR": str(cold)}, work))
+                    times.setdefault((name, "peer warm"), []).append(
+                        run(peer[name], warm_env, work))
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
@@ -128,6 +143,19 @@ def main(argv=None):
         lines.append(f"| {name} ({what}) {' '.join(opts)} | {med(w, 0):.2f} | {med(c, 0):.2f} | "
                      f"{med(c, 0) / med(w, 0):.2f}x | {med(w, 1):.2f} | {med(c, 1):.2f} | "
                      f"{med(c, 1) / med(w, 1):.2f}x |")
+    if peer:
+        lines += ["", "The same DEMs, sun 315/20, against insolation (hard shadows, Numba too; "
+                  "whole process, reading the GeoTIFF and writing its shadows), in the same "
+                  "turns:", "",
+                  "| sample DEM | insolation warm CPU s | insolation cold CPU s | "
+                  "insolation cold / warm | demshade / insolation, warm | cold |",
+                  "|---|---|---|---|---|---|"]
+        for name, _, _ in DEMS:
+            w, c = (name, "peer warm"), (name, "peer cold")
+            lines.append(f"| {name} | {med(w, 1):.2f} | {med(c, 1):.2f} | "
+                         f"{med(c, 1) / med(w, 1):.2f}x | "
+                         f"{med((name, 'warm'), 1) / med(w, 1):.2f}x | "
+                         f"{med((name, 'cold'), 1) / med(c, 1):.2f}x |")
     text = "\n".join(lines)
     print(text)
     if args.out:
