@@ -365,8 +365,9 @@ def tile_bytes(plan: Plan, tile) -> float:
     oriented copy of the window, the running maximum, the re-oriented result
     and one buffer per thread of the tile: ``8 R (4 + inner)`` in all. The
     bounded exact trace adds the oriented copy and the corner maxima of
-    :func:`~demshade.kernels.sweep.sweep_lit`, two masks and the pyramid,
-    about ``20.7 R``. Each light past the first adds its float64 intensity and a
+    :func:`~demshade.kernels.sweep.sweep_lit_levels` (and its 64 rows of line
+    maxima, about ``0.5 kB`` a column), its levels, a mask and the pyramid, about
+    ``20.7 R``. Each light past the first adds its float64 intensity and a
     float32 copy of the core (``12 C``; the sky keeps horizons only).
     """
     read = _cells(tile.read)
@@ -376,7 +377,8 @@ def tile_bytes(plan: Plan, tile) -> float:
     if plan.method == "sweep":
         b += 8.0 * read * (3 + plan.inner)
     elif plan.method == "exact" and plan.bounded:
-        # the oriented copy and corner maxima of sweep_lit, its two masks, the pyramid
+        # the oriented copy and corner maxima of sweep_lit_levels, its levels and a mask,
+        # the pyramid
         b += read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0)
     return b
 
