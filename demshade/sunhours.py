@@ -52,7 +52,7 @@ from . import dataarray, provenance, solar
 from .engine import checker, checkpoint
 from .errors import InputError, UsageError
 from .horizon_angles import DEFAULT_DIRECTIONS, Ticker, directions_azimuths, report_of, run_file
-from .kernels.sunhours import count_sun_rays
+from .kernels.sunhours import count_sun_rays, split_angles
 from .options import HORIZON_METHODS, METHODS, human_mb, resolve_options
 from .planning import azimuth_table_bytes, plan_sized, sweep_tile_size
 from .shader import LightSet, ShadowModel
@@ -178,24 +178,57 @@ class Interpolated:
     (a tangent; none: the trace's own): each direction is seen at that floor
     (:func:`at_floor`: ``max(h, floor)``, NaN kept), which is what a trace at that floor
     reports. ``stack`` holds the angles (radians), one slice per direction
-    (``slot[k]``), ``angles[k]`` the same slices by direction."""
+    (``slot[k]``), ``angles[k]`` the same slices by direction.
 
-    def __init__(self, tangents: dict, n: int, floors: dict | None = None):
+    Angles are computed only where they can matter (:meth:`_angles`): a cell at or under
+    its floor takes the floor's angle, computed once (by the same ``np.arctan``: its
+    bits are the cell's own); a cell over the direction's ceiling ``ceilings[k]`` (above
+    which every ray that reads it is hidden whatever the neighbour holds:
+    :func:`clamps`) takes :data:`HIDDEN`, an angle over every ray (the counts, and so
+    the hours, are the same bits: every ray there is blocked either way); the others
+    their own ``np.arctan``, which gives the same bits on any subset of an array."""
+
+    def __init__(self, tangents: dict, n: int, floors: dict | None = None,
+                 ceilings: dict | None = None, buffers: list | None = None):
         self.raw = tangents
         self.floors = dict(floors or {})
+        self.ceilings = dict(ceilings or {})
         keys = sorted(tangents)
         shape = np.shape(tangents[keys[0]]) if keys else (0, 0)
-        self.stack = np.empty((len(keys), *shape))
+        # ``buffers`` (a list) lends its arrays to the next Interpolated, which must come
+        # after this one is no longer used (sun hours' days, one after the other): fresh
+        # pages cost about as much as the arctangents themselves
+        buffers = [] if buffers is None else buffers
+        if not buffers or buffers[0].shape[1:] != shape or buffers[0].shape[0] < len(keys):
+            buffers[:] = [np.empty((len(keys), *shape))]
+        self.stack = buffers[0][:len(keys)]
         self.slot = {k: s for s, k in enumerate(keys)}
+        work = buffers[1:]  # (one mask for every direction)
         for k, s in self.slot.items():
-            f = self.floors.get(k)
-            if f is None:
-                np.arctan(tangents[k], out=self.stack[s])
-            else:
-                np.arctan(at_floor(tangents[k], f, out=self.stack[s]), out=self.stack[s])
+            self._angles(tangents[k], self.floors.get(k), self.ceilings.get(k, math.inf),
+                         self.stack[s], work)
+        buffers[1:] = work
         self.angles = {k: self.stack[s] for k, s in self.slot.items()}
         self.n = n
         self._at_floor = {}
+
+    @staticmethod
+    def _angles(h: np.ndarray, floor, ceiling: float, out: np.ndarray,
+                buffers: list | None = None) -> None:
+        """``out = arctan(max(h, floor))`` (NaN kept), but :data:`HIDDEN` over ``ceiling``.
+        ``buffers`` (a list) keeps the work mask for the next call."""
+        if floor is None:
+            np.arctan(h, out=out)
+            if ceiling < math.inf:
+                out[h > ceiling] = HIDDEN
+            return
+        buffers = [] if buffers is None else buffers
+        if not buffers or buffers[0].shape != h.shape:
+            buffers[:] = [np.empty(h.shape, dtype=np.bool_)]
+        rest = buffers[0]
+        fa = float(np.arctan(np.full(1, floor))[0])  # (the cells' own arctangent's bits)
+        split_angles(h, float(floor), float(ceiling), fa, HIDDEN, out, rest)
+        np.arctan(h, out=out, where=rest)
 
     def tangent(self, k: int) -> np.ndarray:
         """Direction ``k``'s horizon tangents at its floor."""
@@ -211,6 +244,11 @@ class Interpolated:
         if t == 0.0:
             return self.tangent(j)
         return np.tan((1.0 - t) * self.angles[j] + t * self.angles[(j + 1) % self.n])
+
+
+#: The angle (radians) :class:`Interpolated` gives a cell over its direction's ceiling:
+#: ``arctan(inf)``, over every ray.
+HIDDEN = float(np.arctan(np.full(1, np.inf))[0])
 
 
 def at_floor(h: np.ndarray, floor: float, out: np.ndarray | None = None) -> np.ndarray:
@@ -294,7 +332,7 @@ class SunHours:
 
     def __init__(self, days, n, tick, build_model, inner=1, passes=None):
         # per day: (directions or None, [(LightSet, horizons or None)]); directions:
-        # {k: (trace key, the day's floor tangent)}
+        # {k: (trace key, the day's floor and ceiling tangents)}
         self.days = days
         # per pass: ({trace key: (HorizonModel at its floor, ceiling)}, [day indices])
         self.passes = passes if passes is not None else [({}, list(range(len(days))))]
@@ -335,17 +373,21 @@ class SunHours:
         last = {}
         for i, d in enumerate(days):
             directions = self.days[d][0] or {}
-            for k, (key, _) in directions.items():
+            for k, (key, *_) in directions.items():
                 if only is None or k in only:
                     last[key] = i
         traced = {}
+        r0, r1, c0, c1 = tile.core_in_read
+        widest = max((sum(only is None or k in only for k in self.days[d][0] or ())
+                      for d in days), default=0)
+        buffers = [np.empty((widest, r1 - r0, c1 - c0))]  # the days' angles, day after day
         for i, d in enumerate(days):
             directions = self.days[d][0]
             if directions is None:
                 yield d, None
                 continue
-            tangents, floors = {}, {}
-            for k, (key, floor) in directions.items():
+            tangents, floors, ceilings = {}, {}, {}
+            for k, (key, floor, ceiling) in directions.items():
                 if only is not None and k not in only:
                     continue
                 if key not in traced:
@@ -353,9 +395,9 @@ class SunHours:
                     h, ceil = traces[key]
                     traced[key] = h.horizon(z, tile, h.azimuths[0], ceil, pyramid)
                 tangents[k] = traced[key]
-                if floor != traces[key][0].tan_low:
-                    floors[k] = floor
-            yield d, Interpolated(tangents, self.n, floors)
+                floors[k] = floor
+                ceilings[k] = ceiling
+            yield d, Interpolated(tangents, self.n, floors, ceilings, buffers)
             for key in [key for key, j in last.items() if j == i]:
                 del traced[key]
 
@@ -575,7 +617,7 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
             dirs, use = {}, {}
             for k, (f, c) in used_day.items():
                 h = horizon_model((360.0 * k / n,), f, use_sweep(f))
-                dirs[k] = ((k, h.kind), f)
+                dirs[k] = ((k, h.kind), f, c)
                 use[k, h.kind] = (h, f, c)
             work.append((dirs, [(ls, None) for ls in sets]))
             uses.append(use)

@@ -610,7 +610,7 @@ def test_several_days_are_the_days_alone_bit_for_bit(spy_traces, start, days, ra
     assert len(traced) == len(set(traced))
     assert len(traced) < 0.5 * len(alone)
     assert len(compute.passes) == 1
-    keys = {key for dirs, _ in compute.days for key, _ in dirs.values()}
+    keys = {key for dirs, _ in compute.days for key, *_ in dirs.values()}
     assert len(traced) == len(keys)
     if rays is not None:
         # some direction takes the sweep on some days and the bounded trace on others:
@@ -658,3 +658,91 @@ def test_day_groups_hold_what_fits():
     # days 0-1: 3 traces; days 2-3: 3
     assert day_groups(uses, 3) == [[0, 1], [2, 3], [4]]
     assert day_groups(uses, 0) == [[0], [1], [2], [3], [4]]  # a day alone always runs
+
+
+# -- angles only where they matter ------------------------------------------------------
+
+def test_numpy_arctan_gives_the_same_bits_on_any_subset():
+    """Interpolated takes np.arctan of some cells only, and of the floor alone (a one-cell
+    array): each element's bits must not depend on which others are computed with it."""
+    rng = np.random.default_rng(11)
+    x = np.tan(rng.uniform(-1.56, 1.56, 200_003))
+    x[::97] = np.nan
+    x[5::101] = np.inf
+    x[7::103] = 0.0
+    x[9::107] = rng.uniform(-1e-300, 1e-300, x[9::107].size)
+    full = np.arctan(x)
+    for _ in range(100):
+        n = int(rng.integers(1, 3000))
+        s = int(rng.integers(0, x.size - n))
+        assert_bits(np.arctan(x[s:s + n]), full[s:s + n])  # odd lengths and alignments
+        step = int(rng.integers(2, 9))
+        assert_bits(np.arctan(x[s::step][:n]), full[s::step][:n])  # strided
+        m = rng.random(x.size) < rng.random()
+        assert_bits(np.arctan(x[m]), full[m])  # a mask's cells
+        out = np.empty(n + 1)[1:]  # an unaligned output
+        np.arctan(x[s:s + n], out=out)
+        assert_bits(out, full[s:s + n])
+        out = np.full(x.shape, 7.0)  # only where a mask says (runs of every length)
+        np.arctan(x, out=out, where=m)
+        assert_bits(out[m], full[m])
+        assert np.all(out[~m] == 7.0)
+    for i in rng.integers(0, x.size, 300):
+        assert_bits(np.arctan(np.full(1, x[i])), full[i:i + 1])
+
+
+def plain_angles(h, floor, ceiling, out, buffers=None):
+    """The angles as computed before: arctan(max(h, floor)) of every cell."""
+    np.arctan(h if floor is None else np.maximum(h, floor), out=out)
+
+
+@pytest.mark.parametrize("date,lat,seed", [("2026-06-21", LAT, 0), ("2026-12-21", -60.0, 1),
+                                           ("2026-03-20", LAT, 2)])
+def test_angles_where_needed_count_the_same_bits(date, lat, seed):
+    """Cells at or under the floor take the floor's one arctan, cells over the ceiling an
+    angle over every ray: the angles elsewhere, and every count, are the plain ones."""
+    from demshade.sunhours import HIDDEN, Interpolated, SunHours, clamps
+
+    steps, n = day_steps(date, lat=lat)
+    lim = clamps([ls for ls, _ in steps], n)
+    tangents = random_tangents(steps, n, (41, 59), seed)
+    rng = np.random.default_rng(seed)
+    floors, ceilings = {}, {}
+    for k, t in tangents.items():
+        f, c = lim[k]
+        t[rng.random(t.shape) < 0.3] = f  # at the floor exactly
+        t[rng.random(t.shape) < 0.1] = f * (1 - 1e-3)  # under it (a lower trace floor)
+        if math.isfinite(c):
+            t[rng.random(t.shape) < 0.05] = c  # at the ceiling exactly: its own angle
+            t[rng.random(t.shape) < 0.05] = np.nextafter(c, np.inf)
+        floors[k], ceilings[k] = f, c
+    assert any(math.isfinite(c) for c in ceilings.values())
+    buffers = []
+    new = Interpolated(tangents, n, floors, ceilings, buffers)
+    old = Interpolated({k: np.maximum(t, floors[k]) for k, t in tangents.items()}, n)
+    for k, s in new.slot.items():
+        t, f, c = tangents[k], floors[k], ceilings[k]
+        low = ~(t > c)
+        assert_bits(new.stack[s][low], old.stack[old.slot[k]][low])
+        assert np.all(new.stack[s][t > c] == HIDDEN)
+        assert np.all(old.stack[old.slot[k]][t > c] < HIDDEN)
+    hours = SunHours([], n, None, None)
+    assert_bits(hours._counted(new, steps), hours._counted(old, steps))
+    assert_bits(hours._counted(new, steps), counted_numpy(new, steps))
+    # the buffers are lent to the next day's angles: the same bits again
+    again = Interpolated(tangents, n, floors, ceilings, buffers)
+    assert again.stack.base is new.stack.base
+    assert_bits(hours._counted(again, steps), hours._counted(old, steps))
+
+
+@pytest.mark.parametrize("rays", [10, None])
+def test_angles_where_needed_give_the_plain_hours(monkeypatch, rays):
+    from demshade import sunhours as sh
+    from demshade.sunhours import SunPath
+
+    zm = rugged_with_holes()
+    path = SunPath.over(*RUGGED_PLACE, dates_of("2026-06-19", "2026-06-22"), "30min")
+    got, _ = run_builder(zm, path, rays=rays)
+    monkeypatch.setattr(sh.Interpolated, "_angles", staticmethod(plain_angles))
+    want, _ = run_builder(zm, path, rays=rays)
+    assert_bits(got, want)

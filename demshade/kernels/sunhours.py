@@ -10,6 +10,11 @@ steps between them blocks none of them; one whose angles both lie over the highe
 blocks all of them: no step is visited. The bound is exact in floating point: for
 ``0 <= t <= 1``, ``fl(a + fl(t fl(b - a)))`` lies between ``a`` and
 ``fl(a + fl(b - a))`` (rounding is monotone).
+
+:func:`split_angles` lets the angles be computed only where they
+matter: the cells at the floor or over the ceiling are written in one pass, the others marked
+for one ``numpy.arctan`` with ``where=`` (numpy's, not ``math.atan``: where numpy has a
+vector arctangent of its own the two may differ in the last bit).
 """
 
 import numpy as np
@@ -78,3 +83,25 @@ def count_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_
             for c in range(nc):
                 acc += weights[c] * float(class_rays[c] - blocked[c, j])
             out[i, j] = acc
+
+
+@njit(cache=True, nogil=True)
+def split_angles(h, floor, ceiling, floor_angle, hidden, out, rest):
+    """One pass over horizon tangents ``h`` (2-D): where ``h <= floor`` write
+    ``floor_angle`` into ``out``, where ``h > ceiling`` write ``hidden``; every other cell
+    (NaN included) is marked in ``rest`` for an arctangent (``numpy.arctan(h, out=out,
+    where=rest)``). Returns how many were marked."""
+    m = 0
+    for i in range(h.shape[0]):
+        for j in range(h.shape[1]):
+            v = h[i, j]
+            left = False
+            if v <= floor:
+                out[i, j] = floor_angle
+            elif v > ceiling:
+                out[i, j] = hidden
+            else:
+                left = True
+                m += 1
+            rest[i, j] = left
+    return m
