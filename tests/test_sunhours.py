@@ -746,3 +746,42 @@ def test_angles_where_needed_give_the_plain_hours(monkeypatch, rays):
     monkeypatch.setattr(sh.Interpolated, "_angles", staticmethod(plain_angles))
     want, _ = run_builder(zm, path, rays=rays)
     assert_bits(got, want)
+
+
+@pytest.mark.parametrize("method, rowwise", [("exact", False), ("exact", True),
+                                             ("sweep", False), ("march", False)])
+def test_a_lower_floor_then_max_is_the_trace_at_the_floor(method, rowwise):
+    """What sharing one trace between days rests on: a trace at a floor f' <= f and a
+    ceiling c' >= c, raised to f (at_floor), is the trace at f bit for bit wherever that
+    one is at most c (and over c where it is over c): bounded (the proofs), plain
+    (rows of different cell sizes), sweep and march, with nodata and curvature."""
+    from demshade.horizon_model import HorizonModel
+    from demshade.sunhours import at_floor
+    from demshade.tiling import Tile
+
+    z = rough_terrain(90, 100, seed=3, relief=900.0) + 200.0
+    z[30:33, 40:45] = np.nan
+    rows, cols = z.shape
+    dx = np.full(rows, 30.0) * (np.linspace(1.0, 1.02, rows) if rowwise else 1.0)
+    dy = np.full(rows, 30.0)
+    tile = Tile(0, (0, rows, 0, cols), (0, rows, 0, cols), (0, 0, 0, 0))
+
+    def tan(d):
+        return math.tan(math.radians(d))
+
+    checked = 0
+    for az in (0.0, 37.5, 135.0, 202.5, 290.0):
+        base = HorizonModel(dx, dy, cols, float(np.nanmax(z)), method, (az,), 0.0,
+                            curv=6.8e-8, passes=1 if method == "sweep" else 2)
+        if base.sweep_outside:
+            continue
+        for lo, hi in ((2.0, 5.0), (10.0, 19.0), (15.0, 30.0), (25.0, 26.0)):
+            for c, c2 in ((math.inf, math.inf), (tan(hi + 3), tan(hi + 3)),
+                          (tan(hi + 3), tan(hi + 9)), (tan(hi + 3), math.inf)):
+                want = base.with_floor(tan(hi)).horizon(z, tile, az, c, [])
+                got = at_floor(base.with_floor(tan(lo)).horizon(z, tile, az, c2, []), tan(hi))
+                under = ~(want > c)
+                assert_bits(got[under], want[under])
+                assert np.all(got[~under] > c)
+                checked += 1
+    assert checked >= 16
