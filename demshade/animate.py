@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import provenance, reading, rendering, writing
+from . import horizon_model, provenance, reading, rendering, writing
 from .api import shade_file, sun_at
 from .engine import GRACE, run_pool
 from .errors import DemshadeWarning, InputError, OutputError, UsageError
@@ -352,7 +352,12 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     # passes in threads (one at least: this thread only waits, so a signal stops the run at
     # once); a failure or a signal cancels the others (see demshade.engine.run_pool), the
     # outer grace leaving each pass's own run time to notice and remove its files
-    run_pool(jobs, run, parallel, finished, name="frame", grace=GRACE + 0.5)
+    # every pass traces one azimuth of many: the proofs pay (horizon_model.RUN_TRACES)
+    token = horizon_model.RUN_TRACES.set(len(jobs))
+    try:
+        run_pool(jobs, run, parallel, finished, name="frame", grace=GRACE + 0.5)
+    finally:
+        horizon_model.RUN_TRACES.reset(token)
     return _result(frames, paths, todo, len(jobs), unshaded)
 
 

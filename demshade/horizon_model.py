@@ -27,6 +27,7 @@ both take their horizons from here.
 
 from __future__ import annotations
 
+import contextvars
 import copy
 import math
 from concurrent.futures import ThreadPoolExecutor
@@ -61,6 +62,10 @@ BOUNDED = True
 #: answers are the same. Read at each trace (the tests set it to 0 to run the proofs on
 #: small rasters).
 BOUNDED_MIN_CELLS = 1 << 18
+#: Horizons a whole run traces per tile where it runs them as many separate passes (the
+#: frames of an animation, one pass per azimuth): counted with :attr:`HorizonModel.traces`
+#: for :data:`BOUNDED_MIN_CELLS`. Set around the passes (the run's threads copy it).
+RUN_TRACES: contextvars.ContextVar = contextvars.ContextVar("demshade_run_traces", default=0)
 _EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
 #: Widest column margin (each side) that the lit proof takes for paths that bend away from
 #: their sweep line (grids whose cell size changes with the row).
@@ -323,7 +328,8 @@ class HorizonModel:
         differs. Below :data:`BOUNDED_MIN_CELLS` cells (times :attr:`traces`) the plain
         trace runs instead.
         """
-        if self.dx_row.size * self.ncols * self.traces < BOUNDED_MIN_CELLS:
+        traces = max(self.traces, RUN_TRACES.get())
+        if self.dx_row.size * self.ncols * traces < BOUNDED_MIN_CELLS:
             return self._plain(z, tile, az, band, out, ceil, pyramid)
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])

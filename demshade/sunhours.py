@@ -583,11 +583,14 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
                              f"{'the interpolated path (no --quality exact), ' if exact else ''}"
                              "fewer dates or a longer --every, or raise --memory-limit")
         geometry = {}
+        # every model traces one of the run's many horizons: the proofs pay (the plain
+        # trace only for small runs of one horizon, see horizon_model.BOUNDED_MIN_CELLS)
+        traces = max(template.traces, len(distinct))
 
         def horizon_model(azimuths, tan_low, sweep=False):
             azimuths = tuple(azimuths)
             if (azimuths, sweep) not in geometry:
-                h = dataclasses.replace(template, azimuths=azimuths)
+                h = dataclasses.replace(template, azimuths=azimuths, traces=traces)
                 if sweep and h.method == "exact":
                     s = dataclasses.replace(h, method="sweep", passes=SWEEP_PASSES)
                     # outside the sweep's proven range (geographic grids, east-west):

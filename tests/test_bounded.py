@@ -511,3 +511,32 @@ def test_small_runs_of_one_horizon_skip_the_proofs_and_runs_of_many_keep_them(mo
     assert calls == [1]  # neither took the plain trace
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a, c)
+
+
+def test_runs_of_many_passes_keep_the_proofs_on_small_rasters(monkeypatch, tmp_path):
+    """An animation's frames are separate passes of one azimuth each, but the run traces
+    many horizons: it keeps the bounded trace (RUN_TRACES) where a single shade of the same
+    small raster takes the plain one; sun hours' exact path too."""
+    import pathlib
+
+    from demshade import animate
+    from demshade.sunhours import sun_hours_file
+
+    monkeypatch.setattr(horizon_model, "BOUNDED_MIN_CELLS", 1 << 18)
+    calls = []
+    real = horizon_model.HorizonModel._plain
+
+    def plain(self, *a):
+        calls.append(self.azimuths)
+        return real(self, *a)
+
+    monkeypatch.setattr(horizon_model.HorizonModel, "_plain", plain)
+    dem = str(pathlib.Path(__file__).parents[1] / "sample_data" / "jacksboro_srtm3.tif")
+    demshade.shade_file(dem, str(tmp_path / "one.tif"))  # 138,000 cells, one horizon
+    assert len(calls) > 0
+    calls.clear()
+    animate.animate(dem, str(tmp_path / "frames"), animate.rotation(6, 20.0))
+    sun_hours_file(dem, str(tmp_path / "h.tif"), date="2026-06-21", every="2h",
+                   quality="exact")
+    assert calls == []
+    assert horizon_model.RUN_TRACES.get() == 0  # reset after the run

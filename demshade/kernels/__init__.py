@@ -13,10 +13,13 @@ import sys
 
 #: Set by the command line (a process of its own, running only demshade's kernels): Numba's
 #: start-up then skips its probe of SciPy's BLAS. ``numba.np.arraymath`` imports
-#: ``scipy.linalg`` (and with it ``numpy.f2py``) when it is first loaded, to offer ``np.dot``
-#: and the like inside jitted code, which no kernel here uses: about 0.2 s of every run
-#: where SciPy is installed (pvlib, a dependency, requires it). The library leaves a
-#: caller's Numba as it finds it.
+#: ``scipy.linalg`` (and with it ``numpy.f2py``) when it is first loaded, only to decide
+#: whether jitted ``np.convolve`` and ``np.correlate`` use BLAS's dot or a plain loop (its
+#: ``_HAVE_BLAS``; jitted ``np.dot`` probes again when it compiles, and still works); no
+#: kernel here calls any of them. That is about 0.2 s of every run where SciPy is installed
+#: (pvlib, a dependency, requires it). The library leaves a caller's Numba as it finds it;
+#: a host that runs the ``cli`` group in its own process, before any kernel is loaded, gets
+#: the plain loop in its own jitted ``np.convolve``.
 SKIP_BLAS_PROBE = False
 _BLAS = "scipy.linalg.cython_blas"
 
@@ -54,9 +57,9 @@ def listen_for_compiles():
 
 def _lowerings_without_blas():
     """Import ``numba.np.arraymath`` (Numba imports it when it first loads a kernel) while
-    SciPy's BLAS module cannot be imported, so that its probe finds none at once (jitted
-    ``np.dot`` then says SciPy is missing; no kernel calls it). The block is lifted at
-    once: later imports of SciPy are untouched."""
+    SciPy's BLAS module cannot be imported, so that its probe finds none at once (see
+    :data:`SKIP_BLAS_PROBE`). The block lasts for that one import: later imports of SciPy
+    (pvlib's, say) are untouched."""
     if "numba.np.arraymath" in sys.modules or _BLAS in sys.modules:
         return  # loaded already: nothing to save
     sys.modules[_BLAS] = None  # "import scipy.linalg.cython_blas" raises ImportError
