@@ -28,6 +28,9 @@ GeoTIFF and writes its shadows uncompressed, as demshade writes them):
     python bench/speed.py 4000 --layouts  # the mosaic (default exploradores) as 256^2 DEFLATE
                                           # tiles and as one-row uncompressed strips, 135/20
                                           # and 315/30: demshade CLI on each, vs insolation
+    python bench/speed.py 4000 --against ../old-checkout --reps 7   # another checkout's code
+                                          # and this one's, alternating with insolation, on
+                                          # the mosaic's DEFLATE tiles (--smooth: the hills)
     python bench/speed.py --rayshader     # issue #15's rayshader case: 2000^2 Gaussian hills,
                                           # float64 strips, --maxsearch 100, whole process,
                                           # against ray_shade's documented 15.3 s
@@ -416,6 +419,61 @@ def rayshader_case(reps, n=2000):
     return "\n".join(lines), f"speed_rayshader_{n}"
 
 
+def against(n, mosaic, reps, old, smooth=False):
+    """Rows: ``demshade shade`` of another checkout (``old``, run with PYTHONPATH) and of this
+    one, alternating with insolation in one run, whole process, on the mosaic as 256^2 DEFLATE
+    tiles (or smooth hills in one-row strips), 135/20 and 315/30; medians of ``reps``."""
+    old = os.path.abspath(old)
+    here = str(HERE.parent)
+    t = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = os.path.join(tmp, "dem.tif"), os.path.join(tmp, "out.tif")
+        if smooth:
+            write_dem(src, hills_dem(n), res=10.0, layout="striped")
+        else:
+            write_dem(src, mosaic_dem(mosaic, n), layout="tiled")
+        for rep in range(reps):
+            for az, alt in ((135.0, 20.0), (315.0, 30.0)):
+                order = ["old", "new", "insolation"]
+                for who in order if rep % 2 == 0 else order[::-1]:
+                    if who == "insolation":
+                        w, c, _ = whole_process(insolation_file(src, dst, az, alt))
+                    else:
+                        env = dict(os.environ, PYTHONPATH=old if who == "old" else here)
+                        w, c, _ = whole_process_env(demshade_cli(src, dst, az, alt), env, tmp)
+                    t.setdefault((who, az), []).append(w)
+                    t.setdefault((who, az, "cpu"), []).append(c)
+    scene = (f"smooth hills {n}^2 (10 m), one-row strips" if smooth
+             else f"mosaic {mosaic} mirrored to {n}^2, 256^2 DEFLATE tiles")
+    lines = [f"{scene}; demshade shade of {old} (old) and of this checkout (new), whole process, "
+             f"alternating with insolation, {reps} repetitions, median (range); {machine()}", "",
+             "| sun | old wall s | new wall s | insolation wall s | old / insolation | "
+             "new / insolation | old CPU s | new CPU s | insolation CPU s |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for az, alt in ((135.0, 20.0), (315.0, 30.0)):
+        o, nw, i = t["old", az], t["new", az], t["insolation", az]
+        lines.append(f"| {az:g}/{alt:g} | {spread(o)} | {spread(nw)} | {spread(i)} | "
+                     f"{ratios(o, i)} | {ratios(nw, i)} | {spread(t['old', az, 'cpu'])} | "
+                     f"{spread(t['new', az, 'cpu'])} | {spread(t['insolation', az, 'cpu'])} |")
+    return "\n".join(lines), f"speed_against_{n}_{'hills' if smooth else mosaic.split('.')[0]}"
+
+
+def whole_process_env(cmd, env, cwd):
+    """:func:`whole_process` with an environment and a folder of its own (``python -m``
+    from a checkout would import that checkout first)."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
+    dt = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    if out.returncode != 0:
+        return None, None, (out.stderr.strip().splitlines() or ["failed"])[-1]
+    return dt, cpu, out.stdout
+
+
 def run(job):
     out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(job)], capture_output=True,
                          text=True)
@@ -449,11 +507,16 @@ def main(argv):
     nl, argv = _take(argv, "--lights", 1, int)
     reps, argv = _take(argv, "--reps", 3, int)
     only, argv = _take(argv, "--only", None, str)  # "file": the file rows only (exponent runs)
-    if "--layouts" in argv or "--api" in argv or "--rayshader" in argv:
+    old, argv = _take(argv, "--against", None, str)
+    if "--layouts" in argv or "--api" in argv or "--rayshader" in argv or old:
         n = next((int(a) for a in argv if a.isdigit()), 4000)
-        text, tag = (layouts(n, mosaic or "exploradores_aster_dem.tif", reps)
-                     if "--layouts" in argv else api_vs_cli(n, reps) if "--api" in argv
-                     else rayshader_case(reps))
+        if old:
+            text, tag = against(n, mosaic or "exploradores_aster_dem.tif", reps, old,
+                                smooth="--smooth" in argv)
+        else:
+            text, tag = (layouts(n, mosaic or "exploradores_aster_dem.tif", reps)
+                         if "--layouts" in argv else api_vs_cli(n, reps) if "--api" in argv
+                         else rayshader_case(reps))
         print(text)
         (HERE / "results").mkdir(exist_ok=True)
         (HERE / "results" / f"{tag}.md").write_text(text + "\n")
