@@ -210,15 +210,16 @@ print(json.dumps(out))
 '''
 
 
-def whole_process(cmd):
+def whole_process(cmd, env=None, cwd=None):
     """``(wall seconds, CPU seconds, stdout)`` of one run of ``cmd`` (a fresh process,
     start-up included; CPU = user + system of the process and its threads), or
-    ``(None, None, error)``."""
+    ``(None, None, error)``; ``env`` and ``cwd`` as :func:`subprocess.run`'s (``python -m``
+    from a checkout imports that checkout first: run another one's elsewhere)."""
     import resource
 
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True)
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
     dt = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
@@ -440,7 +441,7 @@ def against(n, mosaic, reps, old, smooth=False):
                         w, c, _ = whole_process(insolation_file(src, dst, az, alt))
                     else:
                         env = dict(os.environ, PYTHONPATH=old if who == "old" else here)
-                        w, c, _ = whole_process_env(demshade_cli(src, dst, az, alt), env, tmp)
+                        w, c, _ = whole_process(demshade_cli(src, dst, az, alt), env, tmp)
                     t.setdefault((who, az), []).append(w)
                     t.setdefault((who, az, "cpu"), []).append(c)
     scene = (f"smooth hills {n}^2 (10 m), one-row strips" if smooth
@@ -456,22 +457,6 @@ def against(n, mosaic, reps, old, smooth=False):
                      f"{ratios(o, i)} | {ratios(nw, i)} | {spread(t['old', az, 'cpu'])} | "
                      f"{spread(t['new', az, 'cpu'])} | {spread(t['insolation', az, 'cpu'])} |")
     return "\n".join(lines), f"speed_against_{n}_{'hills' if smooth else mosaic.split('.')[0]}"
-
-
-def whole_process_env(cmd, env, cwd):
-    """:func:`whole_process` with an environment and a folder of its own (``python -m``
-    from a checkout would import that checkout first)."""
-    import resource
-
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
-    dt = time.perf_counter() - t
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
-    if out.returncode != 0:
-        return None, None, (out.stderr.strip().splitlines() or ["failed"])[-1]
-    return dt, cpu, out.stdout
 
 
 def run(job):

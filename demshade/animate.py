@@ -232,7 +232,7 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     ``shade`` does; the interpolated path takes the horizon methods' presets only
     (``method`` None, ``quality`` default or draft).
     """
-    from .composite import check_overlap, check_params, composite_file
+    from .composite import check_overlap, check_params
 
     if not frames:
         raise UsageError("no frames to make")
@@ -317,19 +317,10 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
                              overwrite=True, tags={paths[k]: frame_tags(k) for k in ks},
                              warn_no_shadow=False), ks)
             return ks
-        tmps = [writing.new_temp(os.path.join(frames_dir, "frame"), ".tif") for _ in ks]
-        try:
-            count(shade_file(dem, tmps, with_lights(opts, lights, inner), band=band,
-                             dtype=dtype, overwrite=True, warn_no_shadow=False,
-                             tags={tmp: frame_tags(k) for k, tmp in zip(ks, tmps, strict=True)}),
-                  ks)
-            for k, tmp in zip(ks, tmps, strict=True):
-                composite_file(tmp, over, paths[k], overwrite=True,
-                               creation_options=creation_options, tags=frame_tags(k),
-                               shadow_name=f"shadows of {dem} (this frame's sun)", **ck)
-        finally:
-            for tmp in tmps:
-                writing.discard(tmp)
+        composited(dem, over, ks, paths, frame_tags, frames_dir, creation_options, ck,
+                   lambda tmps, tags: count(shade_file(
+                       dem, tmps, with_lights(opts, lights, inner), band=band, dtype=dtype,
+                       overwrite=True, warn_no_shadow=False, tags=tags), ks))
         return ks
 
     done = [len(frames) - len(todo)]
@@ -361,6 +352,25 @@ def animate(dem: str, frames_dir: str, frames: list[Frame], *, over: str | None 
     return _result(frames, paths, todo, len(jobs), unshaded)
 
 
+def composited(dem: str, over: str, ks: list[int], paths: list[str], frame_tags: Callable,
+               frames_dir: str, creation_options, ck: dict, shade: Callable) -> None:
+    """Frames ``ks`` multiplied onto ``over``: ``shade(tmps, tags)`` writes their shadows
+    into temporary files beside the frames (removed whatever happens), each of which is
+    then composited onto the imagery into its frame's path."""
+    from .composite import composite_file
+
+    tmps = [writing.new_temp(os.path.join(frames_dir, "frame"), ".tif") for _ in ks]
+    try:
+        shade(tmps, {tmp: frame_tags(k) for k, tmp in zip(ks, tmps, strict=True)})
+        for k, tmp in zip(ks, tmps, strict=True):
+            composite_file(tmp, over, paths[k], overwrite=True,
+                           creation_options=creation_options, tags=frame_tags(k),
+                           shadow_name=f"shadows of {dem} (this frame's sun)", **ck)
+    finally:
+        for tmp in tmps:
+            writing.discard(tmp)
+
+
 def _result(frames, paths, todo, passes, unshaded) -> dict:
     if unshaded:
         warnings.warn(unshaded_frames_note(frames, sorted(unshaded), len(todo)),
@@ -378,8 +388,6 @@ def _interpolated_frames(dem: str, frames: list[Frame], ks: list[int], paths: li
     ``--memory-limit`` beside the plan (one, but for very many frames of large tiles);
     returns the number of passes. ``count(report, ks)`` receives each pass's cells in
     shadow; ``progress(frames done)`` follows the tiles."""
-    from .composite import composite_file
-
     batches = [ks]
     # the horizons' floors, ceilings and kinds (and the plan) come from every frame of the
     # command, made or kept: a frame's bits do not depend on which others are made with it
@@ -402,18 +410,9 @@ def _interpolated_frames(dem: str, frames: list[Frame], ks: list[int], paths: li
             count(fp.write([paths[k] for k in batch], creation_options,
                            {paths[k]: frame_tags(k) for k in batch}, tick), batch)
         else:
-            tmps = [writing.new_temp(os.path.join(frames_dir, "frame"), ".tif") for _ in batch]
-            try:
-                count(fp.write(tmps, None, {tmp: frame_tags(k)
-                                            for k, tmp in zip(batch, tmps, strict=True)},
-                               tick), batch)
-                for k, tmp in zip(batch, tmps, strict=True):
-                    composite_file(tmp, over, paths[k], overwrite=True,
-                                   creation_options=creation_options, tags=frame_tags(k),
-                                   shadow_name=f"shadows of {dem} (this frame's sun)", **ck)
-            finally:
-                for tmp in tmps:
-                    writing.discard(tmp)
+            composited(dem, over, batch, paths, frame_tags, frames_dir, creation_options, ck,
+                       lambda tmps, tags, batch=batch, tick=tick:
+                       count(fp.write(tmps, None, tags, tick), batch))
         made[0] += len(batch)
         if progress is not None:
             progress(made[0])

@@ -195,13 +195,9 @@ class Raster:
         xr = _need("xarray")
         out = _flip_lazy(out, self.orientation) if is_dask(out) else self.orientation.flip(out)
         a = self.array
-        res = xr.DataArray(out, coords=a.coords, dims=a.dims,
-                           attrs={"long_name": long_name, "units": units})
-        if self.grid.crs is not None:
-            res = res.rio.write_crs(self.grid.crs)
-        res = res.rio.write_transform(self.grid.transform)
-        if nodata is not None:
-            res = res.rio.write_nodata(nodata, encoded=not math.isnan(nodata))
+        res = self._on_grid(xr.DataArray(out, coords=a.coords, dims=a.dims,
+                                         attrs={"long_name": long_name, "units": units}),
+                            nodata)
         if self.band is not None:
             res = res.expand_dims(self.band)
         return res.transpose(*self.dims)
@@ -214,23 +210,23 @@ class Raster:
         :meth:`wrap`. A squeezed length-1 band dim gives way to ``dim`` (rioxarray takes
         the one non-spatial dim as the bands: ``.rio.to_raster`` writes one band each)."""
         xr = _need("xarray")
-        if is_dask(out):
-            if self.orientation.flipped:
-                out = out[:, ::-1 if self.orientation.flip_rows else 1,
-                          ::-1 if self.orientation.flip_cols else 1]
-        else:
-            out = self.orientation.flip(out)
+        out = _flip_lazy(out, self.orientation) if is_dask(out) else self.orientation.flip(out)
         a = self.array
         coords = {k: v for k, v in a.coords.items() if k != self.band}
         coords[dim] = xr.Variable((dim,), np.asarray(values), attrs=dict(coord_attrs or {}))
-        res = xr.DataArray(out, coords=coords, dims=(dim, *a.dims),
-                           attrs={"long_name": long_name, "units": units})
+        res = self._on_grid(xr.DataArray(out, coords=coords, dims=(dim, *a.dims),
+                                         attrs={"long_name": long_name, "units": units}),
+                            nodata)
+        return res.transpose(dim, *(d for d in self.dims if d != self.band))
+
+    def _on_grid(self, res, nodata):
+        """``res`` with the DataArray's CRS, transform and ``nodata`` (rioxarray's)."""
         if self.grid.crs is not None:
             res = res.rio.write_crs(self.grid.crs)
         res = res.rio.write_transform(self.grid.transform)
         if nodata is not None:
             res = res.rio.write_nodata(nodata, encoded=not math.isnan(nodata))
-        return res.transpose(dim, *(d for d in self.dims if d != self.band))
+        return res
 
 
 def _nodata_rule(nd, dtype) -> tuple:
@@ -270,9 +266,10 @@ def _decode(raw: np.ndarray, rule: tuple, scale: float, offset: float) -> np.nda
 
 
 def _flip_lazy(a, orientation: Orientation):
+    """``orientation.flip`` of a (Dask) array's last two axes, by slicing."""
     if not orientation.flipped:
         return a
-    return a[::-1 if orientation.flip_rows else 1, ::-1 if orientation.flip_cols else 1]
+    return a[..., ::-1 if orientation.flip_rows else 1, ::-1 if orientation.flip_cols else 1]
 
 
 # -- the planning pass ------------------------------------------------------------------

@@ -7,6 +7,7 @@ import tracemalloc
 import numpy as np
 import pytest
 import rasterio
+from affine import Affine
 from click.testing import CliRunner
 from hypothesis import settings
 from rasterio.transform import from_origin
@@ -78,6 +79,16 @@ def rough_terrain(rows, cols, seed=0, relief=300.0):
     z -= z.mean(0, keepdims=True)
     z = (z - z.min()) / (np.ptp(z) or 1.0) * relief
     return z + rng.normal(scale=relief * 0.01, size=z.shape)
+
+
+def south_up(src, dst):
+    """``src`` stored from its south edge (rows reversed, transform e > 0): the same ground."""
+    with rasterio.open(src) as ds:
+        z, prof, t = ds.read(1), ds.profile, ds.transform
+    prof.update(transform=Affine(t.a, 0.0, t.c, 0.0, -t.e, t.f + t.e * z.shape[0]))
+    with rasterio.open(dst, "w", **prof) as out:
+        out.write(z[::-1], 1)
+    return str(dst)
 
 
 def truncated_copy(src, dst):

@@ -347,6 +347,22 @@ def test_dark_cells_are_reported_above_the_ceiling(monkeypatch, curv, maxsearch)
     np.testing.assert_allclose(got[~above], want[~above], rtol=1e-12, atol=1e-12)
 
 
+def oriented_terrain(seed, az, geographic, side):
+    """``(rng, sweep geometry, oriented heights, D)`` of a random rough raster of at most
+    ``side`` x ``side`` cells with 5 % nodata, on a uniform or a geographic grid, for the
+    proofs' kernels."""
+    rng = np.random.default_rng(seed)
+    rows, cols = int(rng.integers(2, side)), int(rng.integers(2, side))
+    z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(1, 500)))
+    z[rng.random(z.shape) < 0.05] = np.nan
+    dx = (30.0 * np.cos(np.radians(np.linspace(60, 50, rows))) if geographic
+          else np.full(rows, 30.0))
+    g = plan_sweep(dx, np.full(rows, 31.0), az, cols)
+    zo = np.ascontiguousarray(g.orient(z))
+    n = zo.shape[0]
+    return rng, g, zo, (g.D[:n] if g.D.size >= n else np.arange(n) * 31.0)
+
+
 @given(seed=st.integers(0, 10_000), az=st.floats(0, 359.9), alt=st.floats(0.5, 60),
        near=st.integers(1, 3), wide=st.integers(0, 2), geographic=st.booleans())
 @settings(max_examples=60, deadline=None)
@@ -354,16 +370,8 @@ def test_sweep_lit_over_a_core_marks_what_the_sweep_of_every_line_marks(seed, az
                                                                         wide, geographic):
     """Sweeping only the lines through a core (a tile's, inside its halo) changes no mark in
     it, and marks nothing outside it."""
-    rng = np.random.default_rng(seed)
-    rows, cols = int(rng.integers(2, 45)), int(rng.integers(2, 45))
-    z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(1, 500)))
-    z[rng.random(z.shape) < 0.05] = np.nan
-    dx = (30.0 * np.cos(np.radians(np.linspace(60, 50, rows))) if geographic
-          else np.full(rows, 30.0))
-    g = plan_sweep(dx, np.full(rows, 31.0), az, cols)
-    zo = np.ascontiguousarray(g.orient(z))
+    rng, g, zo, D = oriented_terrain(seed, az, geographic, 45)
     n, m = zo.shape
-    D = g.D[:n] if g.D.size >= n else np.arange(n) * 31.0
     ra, rb = sorted(int(x) for x in rng.integers(0, n + 1, 2))
     ca, cb = sorted(int(x) for x in rng.integers(0, m + 1, 2))
     t_low = math.tan(math.radians(alt))
@@ -386,16 +394,8 @@ def test_sweep_lit_levels_marks_what_sweep_lit_marks_at_every_near_field(seed, a
     """One pass of the levels proof gives, for each near field ``levels[i]``, exactly the
     cells that :func:`sweep_lit` with that near field marks (the first level that marks a
     cell is its level; every later one marks it too), over a core or the whole window."""
-    rng = np.random.default_rng(seed)
-    rows, cols = int(rng.integers(2, 90)), int(rng.integers(2, 90))
-    z = rough_terrain(rows, cols, seed=seed, relief=float(rng.uniform(1, 500)))
-    z[rng.random(z.shape) < 0.05] = np.nan
-    dx = (30.0 * np.cos(np.radians(np.linspace(60, 50, rows))) if geographic
-          else np.full(rows, 30.0))
-    g = plan_sweep(dx, np.full(rows, 31.0), az, cols)
-    zo = np.ascontiguousarray(g.orient(z))
+    rng, g, zo, D = oriented_terrain(seed, az, geographic, 90)
     n, m = zo.shape
-    D = g.D[:n] if g.D.size >= n else np.arange(n) * 31.0
     ra, rb, ca, cb = 0, n, 0, m
     if core:
         ra, rb = sorted(int(x) for x in rng.integers(0, n + 1, 2))

@@ -20,7 +20,7 @@ from demshade.cli.main import cli
 from demshade.errors import InputError, UsageError
 from demshade.grid import Grid, cell_sizes
 
-from conftest import SAMPLE, rough_terrain, write_tif
+from conftest import SAMPLE, rough_terrain, south_up, write_tif
 
 xr = pytest.importorskip("xarray")
 rioxarray = pytest.importorskip("rioxarray")
@@ -31,16 +31,6 @@ RMNP = str(SAMPLE / "rmnp_dem.tif")  # projected (UTM)
 STORML = str(SAMPLE / "storml_elev_nodata.tif")  # projected, with nodata
 LOW_SUN = ["-a", "300", "-e", "12"]
 LOW_SUN_KW = {"azimuth": 300.0, "altitude": 12.0}
-
-
-def south_up(src, dst):
-    """``src`` stored from its south edge (rows reversed, transform e > 0): the same ground."""
-    with rasterio.open(src) as ds:
-        z, prof, t = ds.read(1), ds.profile, ds.transform
-    prof.update(transform=Affine(t.a, 0.0, t.c, 0.0, -t.e, t.f + t.e * z.shape[0]))
-    with rasterio.open(dst, "w", **prof) as out:
-        out.write(z[::-1], 1)
-    return str(dst)
 
 
 def feet(src, dst):

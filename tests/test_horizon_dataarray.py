@@ -6,12 +6,11 @@ import math
 import numpy as np
 import pytest
 import rasterio
-from affine import Affine
 
 import demshade
 from demshade.errors import UsageError
 
-from conftest import SAMPLE
+from conftest import SAMPLE, south_up
 
 xr = pytest.importorskip("xarray")
 rioxarray = pytest.importorskip("rioxarray")
@@ -20,16 +19,6 @@ da = pytest.importorskip("dask.array")
 JACKSBORO = str(SAMPLE / "jacksboro_srtm3.tif")  # geographic (EPSG:4326), no nodata
 STORML = str(SAMPLE / "storml_elev_nodata.tif")  # projected (UTM), with nodata
 N = 8
-
-
-def south_up(src, dst):
-    """``src`` stored from its south edge (rows reversed, transform e > 0): the same ground."""
-    with rasterio.open(src) as ds:
-        z, prof, t = ds.read(1), ds.profile, ds.transform
-    prof.update(transform=Affine(t.a, 0.0, t.c, 0.0, -t.e, t.f + t.e * z.shape[0]))
-    with rasterio.open(dst, "w", **prof) as out:
-        out.write(z[::-1], 1)
-    return str(dst)
 
 
 def bits(a):
