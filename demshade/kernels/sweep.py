@@ -404,6 +404,120 @@ def sweep_horizon(z, Fi, Ff, D, ell, per_line, t_floor, near, curv, both, part, 
                 out[r, c] = np.nan
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _lit_lines(Fi, Ff, cols, wide, ra, rb, ca, cb):
+    """The lit proofs' line geometry over a window of ``cols`` columns whose core is rows
+    ``ra .. rb - 1``, columns ``ca .. cb - 1`` (see :func:`sweep_lit`): ``(span, nq,
+    b_first, nl, l_lo, l_hi, dmax, gm)``."""
+    span = 3 + 2 * wide  # columns of a line's range in one row
+    nq = cols + span - 1  # E[q]: columns q - span + 1 .. q of rows r - 1, r
+    fmin, fmax = _int_range(Fi)
+    b_first = -fmax - span
+    b_last = cols - fmin + wide
+    nl = b_last - b_first + 1
+    # the lines through the core (a cell belongs to the line at or left of it)
+    l_lo = nl
+    l_hi = 0
+    for r in range(ra, rb):
+        base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
+        l_lo = ca - base if ca - base < l_lo else l_lo
+        l_hi = cb - base if cb - base > l_hi else l_hi
+    l_lo = l_lo if l_lo > 0 else 0
+    l_hi = l_hi if l_hi < nl else nl
+    dmax = 0  # most columns a line steps between two rows
+    for r in range(1, rb):
+        d = Fi[r] - Fi[r - 1]
+        d = d if d > 0 else -d
+        dmax = d if d > dmax else dmax
+    gm = 2 * dmax + 1  # margins: a line's next row is up to dmax columns off
+    return span, nq, b_first, nl, l_lo, l_hi, dmax, gm
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _lit_lines(Fi, Ff, cols, wide, ra, rb, ca, cb):
+    """The lit proofs' line geometry over a window of ``cols`` columns whose core is rows
+    ``ra .. rb - 1``, columns ``ca .. cb - 1`` (see :func:`sweep_lit`): ``(span, nq,
+    b_first, nl, l_lo, l_hi, dmax, gm)``."""
+    span = 3 + 2 * wide  # columns of a line's range in one row
+    nq = cols + span - 1  # E[q]: columns q - span + 1 .. q of rows r - 1, r
+    fmin, fmax = _int_range(Fi)
+    b_first = -fmax - span
+    b_last = cols - fmin + wide
+    nl = b_last - b_first + 1
+    # the lines through the core (a cell belongs to the line at or left of it)
+    l_lo = nl
+    l_hi = 0
+    for r in range(ra, rb):
+        base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
+        l_lo = ca - base if ca - base < l_lo else l_lo
+        l_hi = cb - base if cb - base > l_hi else l_hi
+    l_lo = l_lo if l_lo > 0 else 0
+    l_hi = l_hi if l_hi < nl else nl
+    dmax = 0  # most columns a line steps between two rows
+    for r in range(1, rb):
+        d = Fi[r] - Fi[r - 1]
+        d = d if d > 0 else -d
+        dmax = d if d > dmax else dmax
+    gm = 2 * dmax + 1  # margins: a line's next row is up to dmax columns off
+    return span, nq, b_first, nl, l_lo, l_hi, dmax, gm
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _row_segments(z, r, Fi, D, t_low, wide, span, nq, b_first, nl, l_lo, l_hi, dmax, gm,
+                  zp, E, H, seg):
+    """Row ``r`` of the lit proofs' sweep: its corner maxima over ``span`` columns (``E``,
+    ``H`` updated) and, for ``r >= 1``, ``seg[L]``, the bound ``corner height + t_low *
+    D[r]`` of the segment (rows ``r - 1 .. r``) of each core line ``L`` in ``l_lo ..
+    l_hi - 1`` (``-inf`` where the line has none); False for row 0 (no segment)."""
+    cols = z.shape[1]
+    # this row's maxima over ``span`` columns where the core's lines need them (q of
+    # line L is L + sh): E within dmax columns of the lines, H within dmax more
+    sh = b_first + Fi[r] + 2 + wide
+    ea = l_lo + sh - dmax - 1
+    eb = l_hi + sh + dmax + 1
+    qa = l_lo + sh - gm - 1
+    qb = l_hi + sh + gm + 1
+    qa = qa if qa > 0 else 0
+    qb = qb if qb < nq else nq
+    c_a = qa - span + 1
+    c_b = qb if qb < cols else cols
+    for c in range(c_a if c_a > 0 else 0, c_b):
+        v = z[r, c]
+        zp[c + span - 1] = v if v == v else -np.inf
+    for q in range(qa, qb):
+        m = zp[q]
+        for e in range(1, span):
+            x = zp[q + e]
+            m = m if m > x else x
+        if ea <= q < eb:
+            h = H[q]
+            E[q] = m if m > h else h
+        H[q] = m
+    if r == 0:
+        return False
+    # this row's segment (rows r - 1 .. r) of the core's lines
+    dk = Fi[r - 1] - Fi[r]
+    wD = t_low * D[r]
+    lo = -sh - dk if -sh - dk < -sh else -sh  # max(0, min(-sh, -sh - dk))
+    lo = lo if lo > 0 else 0
+    hi = nq - sh - dk if nq - sh - dk > nq - sh else nq - sh  # min(nl, max(...))
+    hi = hi if hi < nl else nl
+    lo = lo if lo > l_lo else l_lo
+    hi = hi if hi < l_hi else l_hi
+    for L in range(l_lo, l_hi):
+        seg[L] = -np.inf
+    for L in range(lo, hi):
+        q = L + sh
+        e = E[q] if 0 <= q < nq else -np.inf
+        q2 = q + dk
+        if dk != 0 and 0 <= q2 < nq:
+            e2 = E[q2]
+            if e2 > e:
+                e = e2
+        seg[L] = e + wD
+    return True
+
+
 @njit(cache=True, nogil=True)
 def sweep_lit(z, Fi, Ff, D, t_low, near, wide, ra, rb, ca, cb, out):
     """Cells whose far field certainly cannot rise above the tangent ``t_low``.
@@ -438,32 +552,14 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, wide, ra, rb, ca, cb, out):
     cb = cb if cb < cols else cols
     if rows == 0 or cols == 0 or ra >= rb or ca >= cb:
         return
-    span = 3 + 2 * wide  # columns of a line's range in one row
-    nq = cols + span - 1  # E[q]: columns q - span + 1 .. q of rows r - 1, r
-    fmin, fmax = _int_range(Fi)
-    b_first = -fmax - span
-    b_last = cols - fmin + wide
-    nl = b_last - b_first + 1
-    # the lines through the core (a cell belongs to the line at or left of it)
-    l_lo = nl
-    l_hi = 0
-    for r in range(ra, rb):
-        base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
-        l_lo = ca - base if ca - base < l_lo else l_lo
-        l_hi = cb - base if cb - base > l_hi else l_hi
-    l_lo = l_lo if l_lo > 0 else 0
-    l_hi = l_hi if l_hi < nl else nl
-    dmax = 0  # most columns a line steps between two rows
-    for r in range(1, rb):
-        d = Fi[r] - Fi[r - 1]
-        d = d if d > 0 else -d
-        dmax = d if d > dmax else dmax
-    gm = 2 * dmax + 1  # margins: a line's next row is up to dmax columns off
+    span, nq, b_first, nl, l_lo, l_hi, dmax, gm = _lit_lines(Fi, Ff, cols, wide, ra, rb,
+                                                           ca, cb)
     E = np.empty(nq, np.float64)  # this row's segment maxima
     zp = np.empty(cols + 2 * (span - 1), np.float64)  # the row, nodata as -inf, padded
     zp[:] = -np.inf
     H = np.empty(nq, np.float64)  # the previous row's maxima over ``span`` columns
     H[:] = -np.inf
+    seg = np.empty(nl, np.float64)  # this row's segment bounds, per line
     M = np.empty(nl, np.float64)  # per line: running max of (corner height + t_low * D[r'])
     M[:] = -np.inf
     ring = np.empty((near, nl), np.float64)  # rows that wait before joining M (near > 1)
@@ -485,52 +581,11 @@ def sweep_lit(z, Fi, Ff, D, t_low, near, wide, ra, rb, ca, cb, out):
                 out[r, c] = M[c - base] <= lim - 1e-12 * abs(lim)  # False for NaN
             if r == rb - 1:
                 break
-        # this row's maxima over ``span`` columns where the core's lines need them (q of
-        # line L is L + sh): E within dmax columns of the lines, H within dmax more
-        sh = b_first + Fi[r] + 2 + wide
-        ea = l_lo + sh - dmax - 1
-        eb = l_hi + sh + dmax + 1
-        qa = l_lo + sh - gm - 1
-        qb = l_hi + sh + gm + 1
-        qa = qa if qa > 0 else 0
-        qb = qb if qb < nq else nq
-        c_a = qa - span + 1
-        c_b = qb if qb < cols else cols
-        for c in range(c_a if c_a > 0 else 0, c_b):
-            v = z[r, c]
-            zp[c + span - 1] = v if v == v else -np.inf
-        for q in range(qa, qb):
-            m = zp[q]
-            for e in range(1, span):
-                x = zp[q + e]
-                m = m if m > x else x
-            if ea <= q < eb:
-                h = H[q]
-                E[q] = m if m > h else h
-            H[q] = m
-        if r == 0:
+        if not _row_segments(z, r, Fi, D, t_low, wide, span, nq, b_first, nl, l_lo, l_hi,
+                             dmax, gm, zp, E, H, seg):
             continue
-        # this row's segment (rows r - 1 .. r) of the core's lines
-        dk = Fi[r - 1] - Fi[r]
-        wD = t_low * D[r]
-        lo = -sh - dk if -sh - dk < -sh else -sh  # max(0, min(-sh, -sh - dk))
-        lo = lo if lo > 0 else 0
-        hi = nq - sh - dk if nq - sh - dk > nq - sh else nq - sh  # min(nl, max(...))
-        hi = hi if hi < nl else nl
-        lo = lo if lo > l_lo else l_lo
-        hi = hi if hi < l_hi else l_hi
-        if near > 1:
-            for L in range(l_lo, l_hi):
-                ring[slot, L] = -np.inf
-        for L in range(lo, hi):
-            q = L + sh
-            e = E[q] if 0 <= q < nq else -np.inf
-            q2 = q + dk
-            if dk != 0 and 0 <= q2 < nq:
-                e2 = E[q2]
-                if e2 > e:
-                    e = e2
-            w = e + wD
+        for L in range(l_lo, l_hi):
+            w = seg[L]
             if near > 1:
                 ring[slot, L] = w
             elif w > M[L]:
@@ -560,32 +615,14 @@ def sweep_lit_levels(z, Fi, Ff, D, t_low, levels, wide, ra, rb, ca, cb, out):
     cb = cb if cb < cols else cols
     if rows == 0 or cols == 0 or ra >= rb or ca >= cb:
         return
-    span = 3 + 2 * wide  # columns of a line's range in one row
-    nq = cols + span - 1  # E[q]: columns q - span + 1 .. q of rows r - 1, r
-    fmin, fmax = _int_range(Fi)
-    b_first = -fmax - span
-    b_last = cols - fmin + wide
-    nl = b_last - b_first + 1
-    # the lines through the core (a cell belongs to the line at or left of it)
-    l_lo = nl
-    l_hi = 0
-    for r in range(ra, rb):
-        base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
-        l_lo = ca - base if ca - base < l_lo else l_lo
-        l_hi = cb - base if cb - base > l_hi else l_hi
-    l_lo = l_lo if l_lo > 0 else 0
-    l_hi = l_hi if l_hi < nl else nl
-    dmax = 0  # most columns a line steps between two rows
-    for r in range(1, rb):
-        d = Fi[r] - Fi[r - 1]
-        d = d if d > 0 else -d
-        dmax = d if d > dmax else dmax
-    gm = 2 * dmax + 1  # margins: a line's next row is up to dmax columns off
+    span, nq, b_first, nl, l_lo, l_hi, dmax, gm = _lit_lines(Fi, Ff, cols, wide, ra, rb,
+                                                           ca, cb)
     E = np.empty(nq, np.float64)  # this row's segment maxima
     zp = np.empty(cols + 2 * (span - 1), np.float64)  # the row, nodata as -inf, padded
     zp[:] = -np.inf
     H = np.empty(nq, np.float64)  # the previous row's maxima over ``span`` columns
     H[:] = -np.inf
+    seg = np.empty(nl, np.float64)  # this row's segment bounds, per line
     # per line: P, the running max of (corner height + t_low * D[r']) over the segments
     # r' <= r, and its value after each of the last ``near`` rows (level i compares a
     # cell of row r with P after row r - levels[i])
@@ -612,54 +649,16 @@ def sweep_lit_levels(z, Fi, Ff, D, t_low, levels, wide, ra, rb, ca, cb, out):
                         break
             if r == rb - 1:
                 break
-        # this row's maxima over ``span`` columns where the core's lines need them (q of
-        # line L is L + sh): E within dmax columns of the lines, H within dmax more
-        sh = b_first + Fi[r] + 2 + wide
-        ea = l_lo + sh - dmax - 1
-        eb = l_hi + sh + dmax + 1
-        qa = l_lo + sh - gm - 1
-        qb = l_hi + sh + gm + 1
-        qa = qa if qa > 0 else 0
-        qb = qb if qb < nq else nq
-        c_a = qa - span + 1
-        c_b = qb if qb < cols else cols
-        for c in range(c_a if c_a > 0 else 0, c_b):
-            v = z[r, c]
-            zp[c + span - 1] = v if v == v else -np.inf
-        for q in range(qa, qb):
-            m = zp[q]
-            for e in range(1, span):
-                x = zp[q + e]
-                m = m if m > x else x
-            if ea <= q < eb:
-                h = H[q]
-                E[q] = m if m > h else h
-            H[q] = m
-        if r == 0:
+        if not _row_segments(z, r, Fi, D, t_low, wide, span, nq, b_first, nl, l_lo, l_hi,
+                             dmax, gm, zp, E, H, seg):
             continue
-        # this row's segment (rows r - 1 .. r) of the core's lines
-        dk = Fi[r - 1] - Fi[r]
-        wD = t_low * D[r]
-        lo = -sh - dk if -sh - dk < -sh else -sh  # max(0, min(-sh, -sh - dk))
-        lo = lo if lo > 0 else 0
-        hi = nq - sh - dk if nq - sh - dk > nq - sh else nq - sh  # min(nl, max(...))
-        hi = hi if hi < nl else nl
-        lo = lo if lo > l_lo else l_lo
-        hi = hi if hi < l_hi else l_hi
-        for L in range(lo, hi):
-            q = L + sh
-            e = E[q] if 0 <= q < nq else -np.inf
-            q2 = q + dk
-            if dk != 0 and 0 <= q2 < nq:
-                e2 = E[q2]
-                if e2 > e:
-                    e = e2
-            w = e + wD
-            m = P[L]
-            P[L] = w if w > m else m
         hs = hist[slot]
         for L in range(l_lo, l_hi):
-            hs[L] = P[L]
+            w = seg[L]
+            m = P[L]
+            m = w if w > m else m
+            P[L] = m
+            hs[L] = m
 
 
 
