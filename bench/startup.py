@@ -2,8 +2,10 @@
 
 Rows: ``python -c pass`` (the interpreter alone), ``demshade --version``, ``--help``,
 ``shade --help``, a warm ``demshade shade`` of a 1-cell raster (the fixed cost of every
-run), and ``demshade shade`` of sample DEMs warm (Numba's cache filled) and cold (an empty
-``NUMBA_CACHE_DIR``: every kernel the run uses is compiled). Every run is a whole process;
+run), and ``demshade shade`` of sample DEMs on Numba's JIT kernels (``DEMSHADE_KERNELS=jit``)
+warm (Numba's cache filled) and cold (an empty ``NUMBA_CACHE_DIR``: every kernel the run
+uses is compiled), and on the default kernels (the ahead-of-time compiled ones where built:
+nothing to compile) with an empty cache. Every run is a whole process;
 the rows are timed in turns (one run of each, then again), so a busy machine slows them
 alike. Wall time and CPU time (user + system of the child, steadier than wall on a shared
 machine) are medians.
@@ -95,6 +97,10 @@ def main(argv=None):
             "demshade shade (1 cell, warm)": [*ds, "shade", str(cell), "-o", str(out), "-q",
                                               "--overwrite"],
         }
+        # the same 1-cell run on Numba's JIT kernels (warm cache), where the ahead-of-time
+        # kernels are what the row above runs
+        quick["demshade shade (1 cell, JIT kernels, warm)"] = quick["demshade shade (1 cell, warm)"]
+        JIT = {"DEMSHADE_KERNELS": "jit"}
         dems = {name: [*ds, "shade", str(SAMPLE / name), "-o", str(out), "-q", "--overwrite",
                        *opts] for name, opts, _ in DEMS}
         # insolation (hard shadows, Numba too) on the same DEMs and sun (315/20), whole
@@ -103,19 +109,27 @@ def main(argv=None):
             {"src": str(SAMPLE / name), "dst": str(work / "ins.tif"), "azimuth": 315.0,
              "altitude": 20.0})] for name, _, _ in DEMS} if has_insolation() else {}
         warm_env = {**env, "NUMBA_CACHE_DIR": str(warm_cache)}
+        kernels = subprocess.run([sys.executable, "-c", "from demshade.kernels import dispatch; "
+                                  "print(dispatch.status())"], env=env, cwd=work,
+                                 capture_output=True, text=True, check=True).stdout.strip()
         for cmd in (quick["demshade shade (1 cell, warm)"], *dems.values(), *peer.values()):
-            run(cmd, warm_env, work)  # fills the warm cache (and the OS's file cache)
+            run(cmd, {**warm_env, **JIT}, work)  # fills the warm cache (and the OS's file cache)
+            run(cmd, warm_env, work)
         times = {}
         for _ in range(args.repeat):
             for label, cmd in quick.items():
-                times.setdefault(label, []).append(run(cmd, warm_env, work))
+                extra = JIT if "JIT" in label else {}
+                times.setdefault(label, []).append(run(cmd, {**warm_env, **extra}, work))
         for _ in range(args.cold):
             for name, cmd in dems.items():
                 cold = work / "cold-cache"
                 shutil.rmtree(cold, ignore_errors=True)
                 times.setdefault((name, "cold"), []).append(
+                    run(cmd, {**env, **JIT, "NUMBA_CACHE_DIR": str(cold)}, work))
+                times.setdefault((name, "warm"), []).append(run(cmd, {**warm_env, **JIT}, work))
+                shutil.rmtree(cold, ignore_errors=True)
+                times.setdefault((name, "aot"), []).append(
                     run(cmd, {**env, "NUMBA_CACHE_DIR": str(cold)}, work))
-                times.setdefault((name, "warm"), []).append(run(cmd, warm_env, work))
                 if name in peer:
                     shutil.rmtree(cold, ignore_errors=True)
                     times.setdefault((name, "peer cold"), []).append(
@@ -131,31 +145,36 @@ def main(argv=None):
     lines = [f"Whole process, {how}; medians of {args.repeat} runs (start-up rows) and "
              f"{args.cold} (DEM rows), timed in turns; CPU = user + system of the child.",
              f"Load average when it ended: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
-             f"on {os.cpu_count()} cores.", "",
+             f"on {os.cpu_count()} cores. Default {kernels}; the JIT rows set "
+             f"DEMSHADE_KERNELS=jit.", "",
              "| run | wall s | CPU s |", "|---|---|---|"]
     for label in quick:
         lines.append(f"| {label} | {med(label, 0):.3f} | {med(label, 1):.3f} |")
-    lines += ["", "| sample DEM (`shade`, file to file) | warm wall s | cold wall s | "
-              "cold / warm (wall) | warm CPU s | cold CPU s | cold / warm (CPU) |",
-              "|---|---|---|---|---|---|---|"]
+    lines += ["", "| sample DEM (`shade`, file to file) | JIT warm wall s | JIT cold wall s | "
+              "cold / warm (wall) | JIT warm CPU s | JIT cold CPU s | cold / warm (CPU) | "
+              "default kernels, empty Numba cache: wall s | CPU s | / JIT warm (CPU) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, opts, what in DEMS:
-        w, c = (name, "warm"), (name, "cold")
+        w, c, a = (name, "warm"), (name, "cold"), (name, "aot")
         lines.append(f"| {name} ({what}) {' '.join(opts)} | {med(w, 0):.2f} | {med(c, 0):.2f} | "
                      f"{med(c, 0) / med(w, 0):.2f}x | {med(w, 1):.2f} | {med(c, 1):.2f} | "
-                     f"{med(c, 1) / med(w, 1):.2f}x |")
+                     f"{med(c, 1) / med(w, 1):.2f}x | {med(a, 0):.2f} | {med(a, 1):.2f} | "
+                     f"{med(a, 1) / med(w, 1):.2f}x |")
     if peer:
         lines += ["", "The same DEMs, sun 315/20, against insolation (hard shadows, Numba too; "
                   "whole process, reading the GeoTIFF and writing its shadows), in the same "
                   "turns:", "",
                   "| sample DEM | insolation warm CPU s | insolation cold CPU s | "
-                  "insolation cold / warm | demshade / insolation, warm | cold |",
-                  "|---|---|---|---|---|---|"]
+                  "insolation cold / warm | demshade (JIT) / insolation, warm | cold | "
+                  "demshade (default kernels) / insolation, warm |",
+                  "|---|---|---|---|---|---|---|"]
         for name, _, _ in DEMS:
             w, c = (name, "peer warm"), (name, "peer cold")
             lines.append(f"| {name} | {med(w, 1):.2f} | {med(c, 1):.2f} | "
                          f"{med(c, 1) / med(w, 1):.2f}x | "
                          f"{med((name, 'warm'), 1) / med(w, 1):.2f}x | "
-                         f"{med((name, 'cold'), 1) / med(c, 1):.2f}x |")
+                         f"{med((name, 'cold'), 1) / med(c, 1):.2f}x | "
+                         f"{med((name, 'aot'), 1) / med(w, 1):.2f}x |")
     text = "\n".join(lines)
     print(text)
     if args.out:

@@ -20,7 +20,8 @@ import numpy as np
 from . import dataarray, provenance, reading, writing
 from .errors import UsageError
 from .grid import CellSizes, cell_sizes
-from .kernels.hillshade import GRADIENTS, MODES, hillshade as _hillshade_kernel
+from .kernels import GRADIENTS, MODES
+from .kernels.dispatch import hillshade as _hillshade_kernel
 from .options import RunReport, default_workers, is_real
 from .runners import tiles_to_file
 from .sun import Sun

@@ -37,14 +37,16 @@ import numpy as np
 
 from .engine import checker, checkpoint
 from .errors import InputError
-from .kernels.raymarch import (
+from .kernels.dispatch import (
     exact_horizon,
     exact_horizon_uniform,
     first_patch_under,
     march_horizon,
     max_pyramid,
+    sweep_dark,
+    sweep_horizon,
+    sweep_lit_levels,
 )
-from .kernels.sweep import sweep_dark, sweep_horizon, sweep_lit_levels
 from .options import DEFAULT_STEP, HORIZON_METHODS, QUALITY
 from .paths import band_directions, march_directions, plan_sweep
 from .tiling import Tile

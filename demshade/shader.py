@@ -36,10 +36,13 @@ import numpy as np
 
 from .engine import checkpoint
 from .horizon_model import HorizonModel
-from .kernels.hillshade import hillshade as _hillshade
-from .kernels.intensity import count_lit_rays, disc_lit_fraction
-from .kernels.local import local_rays
-from .kernels.raymarch import raymarch_shade
+from .kernels.dispatch import (
+    count_lit_rays,
+    disc_lit_fraction,
+    hillshade as _hillshade,
+    local_rays,
+    raymarch_shade,
+)
 from .options import HORIZON_METHODS, METHODS
 from .paths import band_directions, march_directions
 from .sun import Light

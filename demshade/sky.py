@@ -29,7 +29,7 @@ from .dataarray import Meaning
 from .engine import checkpoint
 from .errors import UsageError
 from .horizon_model import HorizonModel
-from .kernels.sky import sky_accumulate
+from .kernels.dispatch import sky_accumulate
 from .options import HORIZON_METHODS, METHODS, Options, RunReport, resolve_options
 from .tiling import Tile
 

@@ -52,7 +52,7 @@ from . import dataarray, provenance, solar
 from .engine import checker, checkpoint
 from .errors import InputError, UsageError
 from .horizon_angles import DEFAULT_DIRECTIONS, Ticker, directions_azimuths, report_of, run_file
-from .kernels.sunhours import count_sun_rays, split_angles
+from .kernels.dispatch import count_sun_rays, split_angles
 from .options import HORIZON_METHODS, METHODS, human_mb, resolve_options
 from .planning import azimuth_table_bytes, plan_sized, sweep_tile_size
 from .shader import LightSet, ShadowModel

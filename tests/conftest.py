@@ -2,7 +2,12 @@
 
 import os
 import pathlib
+import tempfile
 import tracemalloc
+
+# Every process of the run (this one, and the CLI runs it starts) logs its kernel calls here
+# (demshade.kernels.dispatch): the session fails on a call that the ahead-of-time module lacks.
+os.environ.setdefault("DEMSHADE_KERNEL_LOG", tempfile.mkdtemp(prefix="demshade-kernels-"))
 
 import numpy as np
 import pytest
@@ -43,6 +48,29 @@ def shared(name):
             return str(p)
     pytest.skip(f"{SHARED / name} is not here (the shared data folder sits beside the project) "
                 f"and sample_data/ has no copy")
+
+
+def pytest_addoption(parser):
+    parser.addoption("--record-signatures", action="store_true",
+                     help="write demshade/kernels/signatures.json from this run's kernel calls")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Every entry-kernel call of the run (all its processes) found its ahead-of-time
+    specialisation where the module is built; ``--record-signatures`` rewrites the list."""
+    from demshade.kernels import build, dispatch
+
+    dispatch._write_log()
+    table, misses, aot = build.read_logs(os.environ["DEMSHADE_KERNEL_LOG"])
+    if session.config.getoption("--record-signatures"):
+        build.write_signatures(table)
+        print(f"\nwrote {build.SIGNATURES} ({sum(map(len, table.values()))} signatures)")
+    elif aot and misses:
+        print("\nkernel calls that the ahead-of-time module lacks (pytest --record-signatures, "
+              "then python -m demshade.kernels.build):")
+        for m in misses:
+            print("  ", m)
+        session.exitstatus = 1
 
 
 @pytest.fixture

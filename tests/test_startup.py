@@ -56,8 +56,10 @@ def test_help_and_version_load_no_heavy_module():
         assert loaded == "", f"{runs} imported {loaded}"
 
 
-def test_a_run_still_loads_what_it_needs(tmp_path):
-    """The probe can fail: a command that runs does import them."""
+def test_a_run_still_loads_what_it_needs(tmp_path, monkeypatch):
+    """The probe can fail: a command that runs does import them (Numba: on the JIT path;
+    with the ahead-of-time kernels, see test_kernels_aot)."""
+    monkeypatch.setenv("DEMSHADE_KERNELS", "jit")
     src = tmp_path / "dem.tif"
     write_tif(src, np.arange(12.0).reshape(3, 4))
     loaded, codes, out = probe(["hillshade", str(src), "-o", str(tmp_path / "hs.tif"), "-q"])
@@ -148,8 +150,8 @@ def test_a_first_run_says_it_compiles_on_a_terminal_only(tmp_path):
     write_tif(src, np.add.outer(np.arange(20.0), np.arange(30.0)) * 3.0)
     cmd = [sys.executable, "-m", "demshade", "hillshade", str(src), "--overwrite", "-o"]
 
-    def env(cache):
-        return {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / cache)}
+    def env(cache):  # the JIT path (the ahead-of-time kernels never compile)
+        return {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / cache), "DEMSHADE_KERNELS": "jit"}
 
     # first run, on a terminal: said once
     code, err = run_on_terminal([*cmd, str(tmp_path / "a.tif")], env("cache1"))
@@ -221,7 +223,8 @@ print("BLAS", am._HAVE_BLAS, "scipy.linalg" in sys.modules)
 
 def _blas(setup: str) -> tuple[str, str]:
     res = subprocess.run([sys.executable, "-c", BLAS_PROBE.format(setup=setup)],
-                         capture_output=True, text=True, check=True)
+                         capture_output=True, text=True, check=True,
+                         env={**os.environ, "DEMSHADE_KERNELS": "jit"})  # the JIT path
     _, have, linalg = res.stdout.strip().splitlines()[-1].split(" ")
     return have, linalg
 

@@ -11,6 +11,11 @@
 
 import sys
 
+#: Hillshade variants, in the hillshade kernel's code order.
+MODES = ("standard", "combined", "multidirectional", "igor")
+#: Gradient algorithms, in the hillshade kernel's code order.
+GRADIENTS = ("horn", "zevenbergenthorne")
+
 #: Set by the command line (a process of its own, running only demshade's kernels): Numba's
 #: start-up then skips its probe of SciPy's BLAS. ``numba.np.arraymath`` imports
 #: ``scipy.linalg`` (and with it ``numpy.f2py``) when it is first loaded, only to decide

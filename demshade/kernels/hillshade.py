@@ -35,14 +35,11 @@ import math
 import numpy as np
 from numba import njit
 
-from . import listen_for_compiles
+from . import GRADIENTS, MODES, listen_for_compiles
 
 listen_for_compiles()
 
-#: Hillshade variants, in kernel code order.
-MODES = ("standard", "combined", "multidirectional", "igor")
-#: Gradient algorithms, in kernel code order.
-GRADIENTS = ("horn", "zevenbergenthorne")
+__all__ = ["GRADIENTS", "MODES", "hillshade"]
 
 
 @njit(cache=True, nogil=True, inline="always")

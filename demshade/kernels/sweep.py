@@ -434,35 +434,6 @@ def _lit_lines(Fi, Ff, cols, wide, ra, rb, ca, cb):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _lit_lines(Fi, Ff, cols, wide, ra, rb, ca, cb):
-    """The lit proofs' line geometry over a window of ``cols`` columns whose core is rows
-    ``ra .. rb - 1``, columns ``ca .. cb - 1`` (see :func:`sweep_lit`): ``(span, nq,
-    b_first, nl, l_lo, l_hi, dmax, gm)``."""
-    span = 3 + 2 * wide  # columns of a line's range in one row
-    nq = cols + span - 1  # E[q]: columns q - span + 1 .. q of rows r - 1, r
-    fmin, fmax = _int_range(Fi)
-    b_first = -fmax - span
-    b_last = cols - fmin + wide
-    nl = b_last - b_first + 1
-    # the lines through the core (a cell belongs to the line at or left of it)
-    l_lo = nl
-    l_hi = 0
-    for r in range(ra, rb):
-        base = Fi[r] + (1 if Ff[r] > 0.0 else 0) + b_first
-        l_lo = ca - base if ca - base < l_lo else l_lo
-        l_hi = cb - base if cb - base > l_hi else l_hi
-    l_lo = l_lo if l_lo > 0 else 0
-    l_hi = l_hi if l_hi < nl else nl
-    dmax = 0  # most columns a line steps between two rows
-    for r in range(1, rb):
-        d = Fi[r] - Fi[r - 1]
-        d = d if d > 0 else -d
-        dmax = d if d > dmax else dmax
-    gm = 2 * dmax + 1  # margins: a line's next row is up to dmax columns off
-    return span, nq, b_first, nl, l_lo, l_hi, dmax, gm
-
-
-@njit(cache=True, nogil=True, inline="always")
 def _row_segments(z, r, Fi, D, t_low, wide, span, nq, b_first, nl, l_lo, l_hi, dmax, gm,
                   zp, E, H, seg):
     """Row ``r`` of the lit proofs' sweep: its corner maxima over ``span`` columns (``E``,

@@ -1,0 +1,180 @@
+"""Compile the entry kernels ahead of time: ``python -m demshade.kernels.build``.
+
+Builds ``demshade/kernels/_aot_<kernel>*.so`` (C extensions, with Numba's ``numba.pycc``)
+and their manifest ``_aot.json`` from the Numba kernels of this package, one specialisation per
+argument-type signature listed in ``signatures.json``; :mod:`demshade.kernels.dispatch`
+then runs them without loading Numba. Needs Numba and a C compiler (``cc``) here; the
+module it writes needs neither. ``make install`` runs it; where it cannot (no compiler),
+demshade runs the same kernels through Numba's JIT, as before.
+
+``signatures.json`` lists the argument types that the test suite calls each entry kernel
+with (``pytest --record-signatures`` rewrites it; the suite fails on a call that the
+built module lacks).
+
+The kernels are compiled exactly as the JIT compiles them (no fast-math, the same
+source), releasing the GIL as ``nogil=True`` does, for this machine's CPU (``--cpu``:
+``host``, the default, or an LLVM CPU name; the manifest records it, and a module built
+for another machine is not loaded there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import shutil
+import sys
+import sysconfig
+import tempfile
+import time
+from pathlib import Path
+
+from . import dispatch
+
+SIGNATURES = dispatch.HERE / "signatures.json"
+
+
+def numba_type(key):
+    """The Numba type of a :func:`dispatch.typekey` key."""
+    from numba.core import types
+
+    if key == "none":
+        return types.none
+    if isinstance(key, str):
+        return types.boolean if key == "bool" else getattr(types, key)
+    if key[0] == "array":
+        _, dtype, ndim, layout, readonly = key
+        return types.Array(numba_type(dtype), ndim, layout, readonly=readonly)
+    if key[0] == "tuple":
+        return types.BaseTuple.from_types([numba_type(k) for k in key[1:]])
+    raise ValueError(f"not a kernel argument type: {key!r}")
+
+
+@contextlib.contextmanager
+def _releasing_the_gil():
+    """``numba.pycc`` compiles its exports holding the GIL; the JIT kernels are
+    ``nogil=True`` (the tile pool runs them on threads), so compile these the same way."""
+    from numba.core.compiler import Flags
+    from numba.pycc import compiler
+
+    class NoGil(Flags):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            self.release_gil = True
+
+    compiler.Flags = NoGil
+    try:
+        yield
+    finally:
+        compiler.Flags = Flags
+
+
+def _compiler() -> str | None:
+    cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    return shutil.which(cc) or shutil.which("cc")
+
+
+def build(signatures: Path = SIGNATURES, out_dir: Path = dispatch.HERE, cpu: str = "host",
+          only: set | None = None, log=print) -> Path:
+    """Compile the entry kernels' specialisations listed in ``signatures`` into
+    ``out_dir`` (``_aot_<kernel>*.so`` and ``_aot.json``); returns the manifest's path. ``only``:
+    a set of ``module.kernel`` names to build (the rest are left to the JIT)."""
+    import warnings
+
+    import numba
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # numba.pycc's pending deprecation
+        from numba.pycc import CC
+    if _compiler() is None:
+        raise RuntimeError("no C compiler (cc) found: install one (Debian: apt-get install gcc)")
+    table = json.loads(Path(signatures).read_text())
+    out_dir = Path(out_dir)
+    manifest = out_dir / dispatch.MANIFEST.name
+    t0 = time.perf_counter()
+    entries: dict = {}
+    with tempfile.TemporaryDirectory(dir=out_dir, prefix=".aot-") as tmp:
+        # one extension module per kernel: numba.pycc mistypes an inlined helper of one
+        # export compiled after another in the same module (sweep_lit_levels after any)
+        for qualname, keys in sorted(table.items()):
+            if only is not None and qualname not in only:
+                continue
+            kernel = dispatch.ENTRY[qualname]
+            jit = kernel.jit
+            cc = CC(f"{dispatch.AOT_NAME}_{kernel.name}")
+            cc.target_cpu = "" if cpu == "generic" else cpu
+            cc.verbose = False
+            cc.output_dir = tmp
+            exports = []
+            for i, key in enumerate(keys):
+                args = tuple(numba_type(dispatch._freeze(k)) for k in key)
+                jit.compile(args)  # for its return type (and a check that it types)
+                symbol = f"{kernel.name}__{i}"
+                cc.export(symbol, jit.overloads[args].signature)(jit.py_func)
+                exports.append([key, symbol])
+            with _releasing_the_gil():
+                cc.compile()
+            entries[qualname] = {"module": cc.output_file, "exports": exports}
+        manifest.unlink(missing_ok=True)  # no process may pair new modules with an old manifest
+        for old in out_dir.glob(f"{dispatch.AOT_NAME}_*"):
+            old.unlink()
+        for entry in entries.values():
+            os.replace(Path(tmp) / entry["module"], out_dir / entry["module"])
+        part = Path(tmp) / manifest.name
+        part.write_text(json.dumps({
+            "fingerprint": dispatch.fingerprint(),
+            "numba": numba.__version__,
+            "cpu": cpu,
+            "kernels": entries,
+        }, indent=1) + "\n")
+        os.replace(part, manifest)
+    n = sum(len(e["exports"]) for e in entries.values())
+    log(f"demshade: compiled {n} kernel specialisations ahead of time into {out_dir} "
+        f"({len(entries)} modules, {time.perf_counter() - t0:.0f} s)")
+    return manifest
+
+
+def read_logs(folder: Path) -> tuple[dict, list, bool]:
+    """The kernel logs of :mod:`dispatch` (``DEMSHADE_KERNEL_LOG``) in ``folder``, merged:
+    ``({"module.kernel": [argument types, ...]}, misses, whether any process ran AOT)``."""
+    calls: dict = {}
+    misses: set = set()
+    aot = False
+    for f in sorted(Path(folder).glob("*.json")):
+        entry = json.loads(f.read_text())
+        aot |= entry["aot"]
+        for q, keys in entry["calls"].items():
+            calls.setdefault(q, set()).update(json.dumps(k) for k in keys)
+        misses.update(json.dumps(m) for m in entry["misses"])
+    table = {q: [json.loads(k) for k in sorted(keys)] for q, keys in sorted(calls.items())}
+    return table, [json.loads(m) for m in sorted(misses)], aot
+
+
+def write_signatures(table: dict, path: Path = SIGNATURES) -> None:
+    """``signatures.json``: the argument types each entry kernel is built for."""
+    lines = []
+    for q, keys in table.items():
+        rows = ",\n".join(f"  {json.dumps(k)}" for k in keys)
+        lines.append(f" {json.dumps(q)}: [\n{rows}\n ]")
+    Path(path).write_text("{\n" + ",\n".join(lines) + "\n}\n")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m demshade.kernels.build", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--cpu", default="host", help="LLVM target CPU: host (default) or generic")
+    p.add_argument("--signatures", type=Path, default=SIGNATURES)
+    p.add_argument("-o", "--out-dir", type=Path, default=dispatch.HERE)
+    args = p.parse_args(argv)
+    try:
+        build(args.signatures, args.out_dir, args.cpu)
+    except Exception as e:  # noqa: BLE001  (a build tool: one line, and the JIT stays)
+        print(f"demshade: kernels not compiled ahead of time ({e}); Numba's JIT runs them",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
