@@ -16,8 +16,8 @@ from demshade.kernels import build, dispatch
 
 from conftest import SAMPLE
 
-HAS_CC = build._compiler() is not None
-needs_cc = pytest.mark.skipif(not HAS_CC, reason="no C compiler: the JIT runs the kernels")
+HAS_CC = build.cannot_build() is None
+needs_cc = pytest.mark.skipif(not HAS_CC, reason=f"{build.cannot_build()}: the JIT runs the kernels")
 
 VALUES = [
     np.zeros((3, 4)), np.zeros((3, 4), np.float32), np.zeros(5, np.int64), np.zeros(5, np.bool_),
@@ -70,7 +70,7 @@ def only(table):
 def small_build(tmp_path_factory):
     """Two kernels compiled ahead of time into a folder of the test's own."""
     if not HAS_CC:
-        pytest.skip("no C compiler")
+        pytest.skip(build.cannot_build())
     out = tmp_path_factory.mktemp("aot")
     build.build(out_dir=out, only={"raymarch.max_pyramid", "intensity.count_lit_rays"},
                 log=lambda *_: None)
@@ -106,7 +106,8 @@ def test_a_stale_or_foreign_build_is_not_loaded(small_build, tmp_path):
         shutil.copytree(small_build, copy)
         manifest = json.loads((copy / "_aot.json").read_text())
         if field == "fingerprint":
-            manifest["fingerprint"] = "0" * 64
+            for entry in manifest["kernels"].values():
+                entry["fingerprint"] = "0" * 64
         else:
             manifest["kernels"]["raymarch.max_pyramid"]["module"] = "missing.so"
         (copy / "_aot.json").write_text(json.dumps(manifest))
@@ -150,8 +151,19 @@ def _current():
 def test_the_packages_module_is_built_and_current():
     """``make install`` builds it (``python -m demshade.kernels.build``); after editing a
     kernel, ``make test`` rebuilds it (a stale module is never loaded: see above)."""
-    assert _current(), dispatch.status()
+    assert set(_current()) == set(dispatch.ENTRY), dispatch.status()
     assert dispatch.status().startswith("kernels: ahead-of-time"), dispatch.status()
+
+
+@needs_cc
+def test_a_kernel_module_edited_makes_only_its_kernels_stale(small_build, tmp_path, monkeypatch):
+    copy = tmp_path / "edited"
+    shutil.copytree(small_build, copy)
+    real = dispatch.fingerprint
+    monkeypatch.setattr(dispatch, "fingerprint",
+                        lambda m: "edited" if m == "intensity" else real(m))
+    tables, why = dispatch.load_tables(copy)
+    assert why is None and set(tables) == {"raymarch.max_pyramid"}
 
 
 def test_kernels_jit_turns_it_off(monkeypatch):

@@ -22,12 +22,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import multiprocessing
 import os
 import shutil
 import sys
 import sysconfig
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from . import dispatch
@@ -75,59 +77,78 @@ def _compiler() -> str | None:
     return shutil.which(cc) or shutil.which("cc")
 
 
-def build(signatures: Path = SIGNATURES, out_dir: Path = dispatch.HERE, cpu: str = "host",
-          only: set | None = None, log=print) -> Path:
-    """Compile the entry kernels' specialisations listed in ``signatures`` into
-    ``out_dir`` (``_aot_<kernel>*.so`` and ``_aot.json``); returns the manifest's path. ``only``:
-    a set of ``module.kernel`` names to build (the rest are left to the JIT)."""
-    import warnings
+def cannot_build() -> str | None:
+    """Why this machine cannot build the AOT modules (no C compiler, no Python headers),
+    or None."""
+    if _compiler() is None:
+        return "no C compiler (cc) found: install one (Debian: apt-get install gcc)"
+    if not (Path(sysconfig.get_paths()["include"]) / "Python.h").is_file():
+        return "no Python headers (Python.h) found: install them (Debian: apt-get install python3-dev)"
+    return None
 
-    import numba
+
+def _build_one(qualname: str, keys: list, tmp: str, cpu: str) -> dict:
+    """Compile one entry kernel's specialisations into its own extension module in ``tmp``
+    (run in a worker process); returns its manifest entry."""
+    import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # numba.pycc's pending deprecation
         from numba.pycc import CC
-    if _compiler() is None:
-        raise RuntimeError("no C compiler (cc) found: install one (Debian: apt-get install gcc)")
+    kernel = dispatch.ENTRY[qualname]
+    jit = kernel.jit
+    cc = CC(f"{dispatch.AOT_NAME}_{kernel.name}")
+    cc.target_cpu = "" if cpu == "generic" else cpu
+    cc.verbose = False
+    cc.output_dir = tmp
+    exports = []
+    for i, key in enumerate(keys):
+        args = tuple(numba_type(dispatch._freeze(k)) for k in key)
+        jit.compile(args)  # for its return type (and a check that it types)
+        symbol = f"{kernel.name}__{i}"
+        cc.export(symbol, jit.overloads[args].signature)(jit.py_func)
+        exports.append([key, symbol])
+    with _releasing_the_gil():
+        cc.compile()
+    return {"module": cc.output_file, "exports": exports,
+            "fingerprint": dispatch.fingerprint(kernel.module)}
+
+
+def build(signatures: Path = SIGNATURES, out_dir: Path = dispatch.HERE, cpu: str = "host",
+          only: set | None = None, log=print, jobs: int | None = None) -> Path:
+    """Compile the entry kernels' specialisations listed in ``signatures`` into
+    ``out_dir`` (``_aot_<kernel>*.so`` and ``_aot.json``), ``jobs`` kernels at a time
+    (default: one per CPU, at most 4); returns the manifest's path. ``only``: a set of
+    ``module.kernel`` names to build (the rest are left to the JIT)."""
+    import numba
+
+    why = cannot_build()
+    if why:
+        raise RuntimeError(why)
     table = json.loads(Path(signatures).read_text())
+    todo = [(q, keys) for q, keys in sorted(table.items()) if only is None or q in only]
     out_dir = Path(out_dir)
     manifest = out_dir / dispatch.MANIFEST.name
     t0 = time.perf_counter()
-    entries: dict = {}
+    jobs = max(1, min(len(todo), jobs or min(os.cpu_count() or 1, 4)))
     with tempfile.TemporaryDirectory(dir=out_dir, prefix=".aot-") as tmp:
         # one extension module per kernel: numba.pycc mistypes an inlined helper of one
         # export compiled after another in the same module (sweep_lit_levels after any)
-        for qualname, keys in sorted(table.items()):
-            if only is not None and qualname not in only:
-                continue
-            kernel = dispatch.ENTRY[qualname]
-            jit = kernel.jit
-            cc = CC(f"{dispatch.AOT_NAME}_{kernel.name}")
-            cc.target_cpu = "" if cpu == "generic" else cpu
-            cc.verbose = False
-            cc.output_dir = tmp
-            exports = []
-            for i, key in enumerate(keys):
-                args = tuple(numba_type(dispatch._freeze(k)) for k in key)
-                jit.compile(args)  # for its return type (and a check that it types)
-                symbol = f"{kernel.name}__{i}"
-                cc.export(symbol, jit.overloads[args].signature)(jit.py_func)
-                exports.append([key, symbol])
-            with _releasing_the_gil():
-                cc.compile()
-            entries[qualname] = {"module": cc.output_file, "exports": exports}
+        if jobs > 1:
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(jobs, mp_context=context) as pool:
+                built = list(pool.map(_build_one, *zip(*[(q, k, tmp, cpu) for q, k in todo])))
+        else:
+            built = [_build_one(q, k, tmp, cpu) for q, k in todo]
+        entries = {q: entry for (q, _), entry in zip(todo, built)}
         manifest.unlink(missing_ok=True)  # no process may pair new modules with an old manifest
         for old in out_dir.glob(f"{dispatch.AOT_NAME}_*"):
             old.unlink()
         for entry in entries.values():
             os.replace(Path(tmp) / entry["module"], out_dir / entry["module"])
         part = Path(tmp) / manifest.name
-        part.write_text(json.dumps({
-            "fingerprint": dispatch.fingerprint(),
-            "numba": numba.__version__,
-            "cpu": cpu,
-            "kernels": entries,
-        }, indent=1) + "\n")
+        part.write_text(json.dumps({"numba": numba.__version__, "cpu": cpu, "kernels": entries},
+                                   indent=1) + "\n")
         os.replace(part, manifest)
     n = sum(len(e["exports"]) for e in entries.values())
     log(f"demshade: compiled {n} kernel specialisations ahead of time into {out_dir} "
@@ -166,9 +187,10 @@ def main(argv=None) -> int:
     p.add_argument("--cpu", default="host", help="LLVM target CPU: host (default) or generic")
     p.add_argument("--signatures", type=Path, default=SIGNATURES)
     p.add_argument("-o", "--out-dir", type=Path, default=dispatch.HERE)
+    p.add_argument("-j", "--jobs", type=int, default=None, help="kernels compiled at a time")
     args = p.parse_args(argv)
     try:
-        build(args.signatures, args.out_dir, args.cpu)
+        build(args.signatures, args.out_dir, args.cpu, jobs=args.jobs)
     except Exception as e:  # noqa: BLE001  (a build tool: one line, and the JIT stays)
         print(f"demshade: kernels not compiled ahead of time ({e}); Numba's JIT runs them",
               file=sys.stderr)

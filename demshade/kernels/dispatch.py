@@ -7,8 +7,8 @@ kernels). Every such call goes through a :class:`Kernel` here, which runs
 * the specialisation for the call's argument types in the kernel's ahead-of-time (AOT)
   compiled module ``demshade/kernels/_aot_<kernel>*.so``, built by ``python -m
   demshade.kernels.build`` (``make install`` builds them; it needs a C compiler), when
-  their manifest (``_aot.json``) says they were built from these very kernel sources, for
-  this Python, NumPy and machine; or else
+  their manifest (``_aot.json``) says it was built from this very kernel source (its
+  module's), for this Python, NumPy and machine; or else
 * the Numba JIT kernel of the same name (compiled on its first call, then cached on disk
   by ``cache=True``): the same source, and the oracle the AOT module is tested against,
   bit for bit.
@@ -46,9 +46,8 @@ HERE = Path(__file__).resolve().parent
 #: manifest.
 AOT_NAME = "_aot"
 MANIFEST = HERE / "_aot.json"
-#: The kernel modules whose sources the AOT module is compiled from (and checked against).
-SOURCES = ("__init__", "hillshade", "intensity", "local", "raymarch", "sky", "sunhours",
-           "sweep", "build")
+#: The sources every AOT module depends on besides its kernel's own module (checked too).
+COMMON_SOURCES = ("__init__", "build")
 
 _LOCK = threading.Lock()
 _STATE: dict = {}
@@ -75,11 +74,13 @@ if _LOG:
     atexit.register(_write_log)
 
 
-def fingerprint() -> str:
-    """What an AOT build must match: the kernel sources, Python, NumPy and the machine
-    (its CPU's instruction sets: the modules are compiled for the CPU they are built on)."""
+def fingerprint(module: str) -> str:
+    """What the AOT build of a kernel of ``module`` (``"raymarch"``, ...) must match: that
+    module's source and the common ones, Python, NumPy and the machine (its CPU's
+    instruction sets: the modules are compiled for the CPU they are built on). Editing one
+    kernel module makes only its kernels stale."""
     h = hashlib.sha256()
-    for name in SOURCES:
+    for name in (*COMMON_SOURCES, module):
         h.update(name.encode())
         h.update((HERE / f"{name}.py").read_bytes())
     h.update(f"{sys.version}|{np.__version__}|{platform.machine()}|{_cpu()}".encode())
@@ -154,13 +155,16 @@ def load_tables(folder: Path, package: str | None = None) -> tuple[dict, str | N
         manifest = json.loads((Path(folder) / MANIFEST.name).read_text())
     except (OSError, ValueError):
         return {}, "not built (python -m demshade.kernels.build)"
-    if manifest.get("fingerprint") != fingerprint():
-        return {}, "stale: the kernels, Python, NumPy or machine changed since it was built"
     try:
+        entries = manifest["kernels"]
+        prints = {m: fingerprint(m) for m in {q.split(".")[0] for q in entries}}
+        current = {q: e for q, e in entries.items() if e["fingerprint"] == prints[q.split(".")[0]]}
+        if not current:
+            return {}, "stale: the kernels, Python, NumPy or machine changed since they were built"
         tables = {q: _Table(Path(folder) / entry["module"], package,
                             {_freeze(key): symbol for key, symbol in entry["exports"]})
-                  for q, entry in manifest["kernels"].items()}
-    except (KeyError, TypeError, ValueError) as e:
+                  for q, entry in current.items()}
+    except (KeyError, TypeError, ValueError, OSError, AttributeError) as e:
         return {}, f"cannot be read ({e})"
     for t in tables.values():
         if not t.path.is_file():
@@ -216,7 +220,10 @@ def status() -> str:
     """One line on where the kernels come from in this process (for ``-v`` and tests)."""
     tables = aot_tables()
     if tables:
-        return f"kernels: ahead-of-time compiled ({sum(map(len, tables.values()))} specialisations)"
+        n = sum(map(len, tables.values()))
+        stale = len(ENTRY) - len(tables)
+        return (f"kernels: ahead-of-time compiled ({n} specialisations"
+                + (f"; {stale} kernels stale or not built: the JIT runs them)" if stale else ")"))
     return f"kernels: Numba JIT (the ahead-of-time modules are {_STATE['why']})"
 
 
@@ -275,9 +282,12 @@ hillshade = Kernel("hillshade", "hillshade")
 sky_accumulate = Kernel("sky", "sky_accumulate")
 count_sun_rays = Kernel("sunhours", "count_sun_rays")
 split_angles = Kernel("sunhours", "split_angles")
+irradiate_sun_rays = Kernel("sunhours", "irradiate_sun_rays")
+surface_normals = Kernel("sunhours", "surface_normals")
 
 #: Every entry kernel, by ``module.name``.
 ENTRY = {k.qualname: k for k in (
     max_pyramid, exact_horizon, exact_horizon_uniform, first_patch_under, march_horizon,
     raymarch_shade, sweep_horizon, sweep_lit_levels, sweep_dark, count_lit_rays,
-    disc_lit_fraction, local_rays, hillshade, sky_accumulate, count_sun_rays, split_angles)}
+    disc_lit_fraction, local_rays, hillshade, sky_accumulate, count_sun_rays, split_angles,
+    irradiate_sun_rays, surface_normals)}
