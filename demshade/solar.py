@@ -7,6 +7,14 @@ astral (NOAA formulas, about 0.01 deg and no refraction model to speak of)
 because the shadows of a low sun are where users look, and refraction is
 half a degree at the horizon.
 
+The SPA runs from pvlib's own module ``pvlib/spa.py`` (numpy only), exactly as
+``pvlib.solarposition.get_solarposition(method="nrel_numpy")`` calls it (the same
+arguments: pressure in hPa, refraction 0.5667 deg at the horizon, pvlib's default
+``delta_t`` of 67.0 s; tested bit for bit against it), but loaded on its own
+(:func:`pvlib_spa`): importing the ``pvlib`` package runs its ``__init__``, which imports
+all of pvlib with pandas and SciPy, about 0.9 s of every ``--time``, ``sunhours`` and
+``animate --date`` run.
+
 Azimuths from the solar position algorithm are from *true* north; demshade's
 azimuths are from *grid* north. :func:`grid_convergence` gives the angle
 between them at a point of the raster, so that a sun from ``--time`` lights
@@ -16,12 +24,69 @@ a projected DEM from the right direction.
 from __future__ import annotations
 
 import datetime as dt
+import importlib.util
 import math
+import os
+import threading
+from pathlib import Path
 
 from .errors import InputError, UsageError
 
 #: Standard temperature (deg C) for refraction when none is given.
 STANDARD_TEMPERATURE = 12.0
+#: pvlib's ``spa_python`` defaults: TT - UT1 (s) and the refraction at sunrise (deg).
+DELTA_T = 67.0
+ATMOS_REFRACT = 0.5667
+
+_SPA: list = []
+_SPA_LOCK = threading.Lock()
+
+
+def pvlib_spa():
+    """pvlib's NREL SPA module (``pvlib/spa.py``, numpy only), loaded without the ``pvlib``
+    package's ``__init__`` (see the module docstring); its numpy code path, as
+    ``method="nrel_numpy"`` runs it, whatever ``PVLIB_USE_NUMBA`` says."""
+    with _SPA_LOCK:
+        if not _SPA:
+            spec = importlib.util.find_spec("pvlib")  # finds, does not import, the package
+            if spec is None or not spec.submodule_search_locations:
+                raise InputError("pvlib is not installed: pip install pvlib")
+            path = Path(next(iter(spec.submodule_search_locations))) / "spa.py"
+            mod_spec = importlib.util.spec_from_file_location("demshade._pvlib_spa", path)
+            module = importlib.util.module_from_spec(mod_spec)
+            saved = os.environ.pop("PVLIB_USE_NUMBA", None)
+            try:
+                mod_spec.loader.exec_module(module)
+            finally:
+                if saved is not None:
+                    os.environ["PVLIB_USE_NUMBA"] = saved
+            _SPA.append(module)
+        return _SPA[0]
+
+
+def _unix_seconds(times):
+    """Seconds since 1970-01-01 UTC of aware datetimes, as pvlib computes them (integer
+    nanoseconds, divided as float64)."""
+    import numpy as np
+
+    epoch = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
+    ns = [((t - epoch) // dt.timedelta(microseconds=1)) * 1000 for t in times]
+    return np.array(ns, dtype=np.int64) / np.int64(1_000_000_000)
+
+
+def _spa(times, lon, lat, elevation_m, pressure_pa, temperature_c, delta_t):
+    """(azimuths from true north, apparent altitudes), degrees, float64 arrays."""
+    import numpy as np
+
+    if not (-90.0 <= lat <= 90.0 and -360.0 <= lon <= 360.0):
+        raise InputError(f"the place ({lon:g}, {lat:g}) is not a longitude and latitude")
+    pressure = pressure_at(elevation_m) if pressure_pa is None else pressure_pa
+    result = pvlib_spa().solar_position(
+        _unix_seconds(times), lat, lon, elevation_m, pressure / 100.0, temperature_c,
+        DELTA_T if delta_t is None else delta_t, ATMOS_REFRACT, 4)
+    _app_zenith, _zenith, app_elevation, _elevation, azimuth, _eot = result
+    return (np.asarray(azimuth, dtype=np.float64) % 360.0,
+            np.asarray(app_elevation, dtype=np.float64))
 
 
 def parse_time(text: str) -> dt.datetime:
@@ -52,21 +117,11 @@ def sun_position(when: dt.datetime, lon: float, lat: float, elevation_m: float =
     ``azimuth`` is clockwise from true north; ``altitude`` is the apparent
     (refracted) elevation above the horizon, negative below it. ``pressure_pa``
     defaults to the standard atmosphere at ``elevation_m``; ``delta_t``
-    (TT - UT1, seconds) to pvlib's estimate for the date.
+    (TT - UT1, seconds) to pvlib's default, :data:`DELTA_T`.
     """
-    import pandas as pd
-    from pvlib import solarposition
-
-    if not (-90.0 <= lat <= 90.0 and -360.0 <= lon <= 360.0):
-        raise InputError(f"the place ({lon:g}, {lat:g}) is not a longitude and latitude")
-    when_utc = when.astimezone(dt.timezone.utc)
-    times = pd.DatetimeIndex([pd.Timestamp(when_utc)])
-    pressure = pressure_at(elevation_m) if pressure_pa is None else pressure_pa
-    kw = {} if delta_t is None else {"delta_t": delta_t}
-    pos = solarposition.get_solarposition(times, lat, lon, altitude=elevation_m,
-                                          pressure=pressure, temperature=temperature_c,
-                                          method="nrel_numpy", **kw)
-    return float(pos["azimuth"].iloc[0]) % 360.0, float(pos["apparent_elevation"].iloc[0])
+    az, alt = _spa([when.astimezone(dt.timezone.utc)], lon, lat, elevation_m, pressure_pa,
+                   temperature_c, delta_t)
+    return float(az[0]), float(alt[0])
 
 
 def lonlat_of(crs, x: float, y: float) -> tuple[float, float]:
@@ -101,19 +156,8 @@ def sun_positions(times, lon: float, lat: float, elevation_m: float = 0.0, *,
                   temperature_c: float = STANDARD_TEMPERATURE):
     """:func:`sun_position` at many times in one SPA call: ``(azimuths, altitudes)``,
     float64 arrays in degrees (true north; apparent, refracted altitudes)."""
-    import numpy as np
-    import pandas as pd
-    from pvlib import solarposition
-
-    if not (-90.0 <= lat <= 90.0 and -360.0 <= lon <= 360.0):
-        raise InputError(f"the place ({lon:g}, {lat:g}) is not a longitude and latitude")
-    index = pd.DatetimeIndex([pd.Timestamp(t.astimezone(dt.timezone.utc)) for t in times])
-    pressure = pressure_at(elevation_m) if pressure_pa is None else pressure_pa
-    pos = solarposition.get_solarposition(index, lat, lon, altitude=elevation_m,
-                                          pressure=pressure, temperature=temperature_c,
-                                          method="nrel_numpy")
-    return (np.asarray(pos["azimuth"], dtype=np.float64) % 360.0,
-            np.asarray(pos["apparent_elevation"], dtype=np.float64))
+    return _spa([t.astimezone(dt.timezone.utc) for t in times], lon, lat, elevation_m,
+                pressure_pa, temperature_c, None)
 
 
 def day_times(day: dt.date, step: dt.timedelta, lon: float) -> list[dt.datetime]:

@@ -2,6 +2,8 @@
 
 import datetime as dt
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -124,6 +126,45 @@ def test_spa_matches_the_published_example():
                                  temperature_c=11.0, delta_t=67.0)
     assert abs(az - 194.340241) <= 0.01 / 100
     assert abs((90.0 - alt) - 50.111622) <= 0.01 / 100
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_spa_is_pvlibs_get_solarposition_bit_for_bit(seed):
+    """solar runs pvlib's SPA module on its own (without importing the pvlib package):
+    the same numbers as ``get_solarposition(method="nrel_numpy")``, to the bit."""
+    import datetime as dt
+
+    import pandas as pd
+    from pvlib import solarposition
+
+    rng = np.random.default_rng(seed)
+    lat, lon = rng.uniform(-89.9, 89.9), rng.uniform(-180, 180)
+    elev, temp = rng.uniform(-400, 5000), rng.uniform(-30, 40)
+    start = dt.datetime(1950, 1, 1, tzinfo=dt.timezone.utc)
+    times = [start + dt.timedelta(seconds=float(s)) for s in rng.uniform(0, 4.7e9, 50)]
+    times += [t.replace(microsecond=int(rng.integers(0, 10**6))) for t in times[:10]]
+    tz = dt.timezone(dt.timedelta(hours=int(rng.integers(-11, 13))))
+    az, alt = solar.sun_positions([t.astimezone(tz) for t in times], lon, lat, elev,
+                                  temperature_c=temp)
+    pos = solarposition.get_solarposition(pd.DatetimeIndex(times), lat, lon, altitude=elev,
+                                          pressure=solar.pressure_at(elev), temperature=temp,
+                                          method="nrel_numpy")
+    np.testing.assert_array_equal(az, np.asarray(pos["azimuth"]) % 360.0)
+    np.testing.assert_array_equal(alt, np.asarray(pos["apparent_elevation"]))
+    one = solar.sun_position(times[3], lon, lat, elev, temperature_c=temp, pressure_pa=90000.0,
+                             delta_t=61.5)
+    pos = solarposition.get_solarposition(pd.DatetimeIndex(times[3:4]), lat, lon, altitude=elev,
+                                          pressure=90000.0, temperature=temp, delta_t=61.5,
+                                          method="nrel_numpy")
+    assert one == (float(pos["azimuth"].iloc[0]) % 360.0, float(pos["apparent_elevation"].iloc[0]))
+
+
+def test_the_sun_loads_neither_pandas_nor_the_pvlib_package():
+    code = ("import sys\nfrom demshade import solar\n"
+            "print(solar.sun_position(solar.parse_time('2026-06-21T10:00:00Z'), 10.0, 50.0))\n"
+            "print(sorted(m for m in ('pvlib', 'pandas', 'scipy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
 
 
 def test_time_zones_and_noon():
