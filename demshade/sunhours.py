@@ -36,6 +36,18 @@ Two ways to get each step's lit fraction:
   traced once each way). The steps'
   rays are then counted against the interpolated angles in one pass over the cells
   (:func:`demshade.kernels.sunhours.count_sun_rays`).
+
+``irradiance=True`` (``sunhours --irradiance``) weighs each step instead by its clear-sky
+direct normal irradiance and the cosine of the sun's incidence on each cell's slope::
+
+    Wh m-2 = sum over steps of  step_hours * DNI(step) * max(0, n . s(step)) * lit_fraction(step)
+
+``DNI`` from pvlib's Ineichen-Perez clear-sky model (:func:`clear_sky_dni`) for the same
+apparent sun positions, ``n`` the cell's unit normal from the Horn gradient (that of the
+Lambert term and of gdaldem's hillshade:
+:func:`demshade.kernels.sunhours.surface_normals`), computed once per tile, ``s`` the
+unit vector toward the disc's centre; the lit fraction is the one sun hours counts, in
+the same pass (:func:`demshade.kernels.sunhours.irradiate_sun_rays`).
 """
 
 from __future__ import annotations
@@ -52,7 +64,7 @@ from . import dataarray, provenance, solar
 from .engine import checker, checkpoint
 from .errors import InputError, UsageError
 from .horizon_angles import DEFAULT_DIRECTIONS, Ticker, directions_azimuths, report_of, run_file
-from .kernels.dispatch import count_sun_rays, split_angles
+from .kernels.dispatch import count_sun_rays, irradiate_sun_rays, split_angles, surface_normals
 from .options import HORIZON_METHODS, METHODS, human_mb, resolve_options
 from .planning import azimuth_table_bytes, plan_sized, sweep_tile_size
 from .shader import LightSet, ShadowModel
@@ -71,6 +83,18 @@ SUN_DIRECTIONS = DEFAULT_DIRECTIONS
 #: exact trace proves most cells lit at once and is the cheaper (bench/sunhours.py).
 SWEEP_BELOW = 20.0
 SWEEP_PASSES = 1
+#: Default Linke turbidity of ``--irradiance``: a clear, fairly clean atmosphere (between
+#: the 2 of very clean, dry air and the 4 to 6 of moist or polluted air; Remund et al.,
+#: "Worldwide Linke turbidity information", ISES 2003, whose monthly maps pvlib's
+#: ``lookup_linke_turbidity`` reads).
+DEFAULT_LINKE_TURBIDITY = 3.0
+#: The Linke turbidities accepted: 1 is air without aerosols or water vapour (scattering
+#: by the molecules alone); measured values stay under about 8.
+LINKE_RANGE = (1.0, 10.0)
+#: What the two products' values are (band description, units).
+HOURS = ("hours of direct sun per day", "hour")
+IRRADIATION = ("clear-sky direct (beam) irradiation on the slope, W h m-2 per day",
+               "W h m-2 day-1")
 
 
 def parse_date(text, what: str = "--date") -> dt.date:
@@ -120,33 +144,102 @@ def dates_of(date, to=None) -> list[dt.date]:
     return [a + dt.timedelta(days=k) for k in range(n)]
 
 
+def irradiance_options(irradiance: bool, linke_turbidity) -> float | None:
+    """The Linke turbidity of an ``irradiance`` run (None without one); a
+    :class:`UsageError` for a value out of :data:`LINKE_RANGE` or one given without
+    ``irradiance``."""
+    if not irradiance:
+        if linke_turbidity is not None:
+            raise UsageError("--linke-turbidity sets the atmosphere of --irradiance; add "
+                             "--irradiance or leave it out")
+        return None
+    if linke_turbidity is None:
+        return DEFAULT_LINKE_TURBIDITY
+    try:
+        tl = float(linke_turbidity)
+    except (TypeError, ValueError):
+        tl = math.nan
+    lo, hi = LINKE_RANGE
+    if not lo <= tl <= hi:
+        raise UsageError(f"--linke-turbidity {linke_turbidity!r}: give a Linke turbidity from "
+                         f"{lo:g} (air without aerosols or water vapour) to {hi:g} (e.g. 3 "
+                         "for a clear rural sky)")
+    return tl
+
+
+def clear_sky_dni(times, altitudes, elevation_m: float, linke_turbidity: float) -> np.ndarray:
+    """Clear-sky direct normal irradiance (W m-2) at ``times`` with the sun at apparent
+    ``altitudes`` (degrees), at ``elevation_m`` metres: pvlib's Ineichen-Perez model
+    (``pvlib.clearsky.ineichen``, Ineichen & Perez 2002) with Kasten-Young (1989) relative
+    airmass of the apparent zenith, made absolute at the standard-atmosphere pressure
+    that the refraction uses (:func:`demshade.solar.pressure_at`), and the day's
+    extraterrestrial irradiance (``pvlib.irradiance.get_extra_radiation`` of the UTC day
+    of the year, Spencer 1971).
+    0 with the sun's centre below the horizon."""
+    import pandas as pd
+    from pvlib import atmosphere, clearsky, irradiance
+
+    index = pd.DatetimeIndex([pd.Timestamp(t.astimezone(dt.timezone.utc)) for t in times])
+    zenith = 90.0 - np.asarray(altitudes, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):  # (the night's zeniths)
+        relative = atmosphere.get_relative_airmass(zenith, model="kastenyoung1989")
+        absolute = atmosphere.get_absolute_airmass(relative, solar.pressure_at(elevation_m))
+        extra = np.asarray(irradiance.get_extra_radiation(
+            np.asarray(index.day_of_year, dtype=np.float64)), dtype=np.float64)
+        dni = clearsky.ineichen(zenith, absolute, linke_turbidity, altitude=elevation_m,
+                                dni_extra=extra)["dni"]
+    dni = np.asarray(dni, dtype=np.float64)
+    return np.where(zenith < 90.0, dni, 0.0)
+
+
 class SunPath:
     """The sun's positions at every step of some days, over one place.
 
     ``azimuths`` (grid north) and ``altitudes`` (apparent), degrees, one per step, day
     after day (``per_day`` steps a day); ``step_hours`` the duration of each step;
-    ``days`` how many days they cover.
+    ``days`` how many days they cover; ``dni`` (W m-2, one per step, or None) the direct
+    normal irradiance that weighs each step of an irradiance run, ``model`` its model's
+    parameters (provenance).
     """
 
-    def __init__(self, azimuths, altitudes, step_hours, days, note=""):
+    def __init__(self, azimuths, altitudes, step_hours, days, note="", dni=None, model=None):
         self.azimuths = np.asarray(azimuths, dtype=np.float64) % 360.0
         self.altitudes = np.asarray(altitudes, dtype=np.float64)
         self.step_hours = float(step_hours)
         self.days = int(days)
         self.per_day = self.azimuths.size // max(1, self.days)
         self.note = note
+        self.dni = None if dni is None else np.asarray(dni, dtype=np.float64)
+        self.model = model
 
     @classmethod
-    def over(cls, lon, lat, dates, every=DEFAULT_EVERY, elevation_m=0.0, convergence=0.0):
+    def over(cls, lon, lat, dates, every=DEFAULT_EVERY, elevation_m=0.0, convergence=0.0,
+             linke_turbidity=None):
         """The path over ``(lon, lat)`` (WGS 84 degrees) on ``dates`` every ``every``;
-        ``convergence`` turns true azimuths to grid azimuths (added)."""
+        ``convergence`` turns true azimuths to grid azimuths (added). A
+        ``linke_turbidity`` gives each step its clear-sky DNI (:func:`clear_sky_dni`)."""
         step = parse_step(every)
         times = [t for d in dates for t in solar.day_times(d, step, lon)]
         az, alt = solar.sun_positions(times, lon, lat, elevation_m)
         note = (f"sun path over lon {lon:.5f} lat {lat:.5f} ({elevation_m:.0f} m): "
                 f"{len(dates)} day(s) from {dates[0]}, {len(times)} steps of "
                 f"{step.total_seconds() / 60:g} min, highest {float(np.max(alt)):.2f} deg")
-        return cls(az + convergence, alt, step.total_seconds() / 3600.0, len(dates), note)
+        dni = model = None
+        if linke_turbidity is not None:
+            dni = clear_sky_dni(times, alt, elevation_m, linke_turbidity)
+            model = {"irradiance": "clear-sky direct (beam) normal irradiance from "
+                                   "pvlib.clearsky.ineichen (Ineichen-Perez), x the cosine "
+                                   "of incidence on the Horn slope, x the lit disc fraction",
+                     "linke_turbidity": float(linke_turbidity),
+                     "airmass": "Kasten-Young 1989 of the apparent zenith, absolute at "
+                                f"{solar.pressure_at(elevation_m):.0f} Pa",
+                     "dni_extra": "pvlib.irradiance.get_extra_radiation (Spencer)",
+                     "dni_elevation_m": float(elevation_m), "pvlib": _pvlib_version(),
+                     "peak_dni_w_m2": float(np.max(dni))}
+            note += f", clear-sky DNI up to {float(np.max(dni)):.0f} W m-2 (Linke " \
+                    f"turbidity {float(linke_turbidity):g})"
+        return cls(az + convergence, alt, step.total_seconds() / 3600.0, len(dates), note,
+                   dni, model)
 
     def lights(self, sun_diameter, rays, method="exact") -> list:
         """Per day, one :class:`~demshade.shader.LightSet` per step whose sun can light a
@@ -154,7 +247,9 @@ class SunPath:
         return [[ls for _, ls in day] for day in self.lit_steps(sun_diameter, rays, method)]
 
     def lit_steps(self, sun_diameter, rays, method="exact") -> list:
-        """:meth:`lights` with each step's index: per day, ``[(k, LightSet)]``."""
+        """:meth:`lights` with each step's index: per day, ``[(k, LightSet)]``. With
+        :attr:`dni`, each step weighs its hours times its DNI, and steps without direct
+        beam are left out."""
         w = self.step_hours / self.days
         days = []
         for d in range(self.days):
@@ -163,7 +258,13 @@ class SunPath:
                 a, e = float(self.azimuths[k]), float(self.altitudes[k])
                 if e + 0.5 * sun_diameter <= 0.0:
                     continue  # the whole disc below the horizon: dark
-                ls = LightSet((Light(Sun(a, min(e, 90.0), sun_diameter), w),), method, rays)
+                weight = w
+                if self.dni is not None:
+                    if not self.dni[k] > 0.0:
+                        continue  # no direct beam (the disc's centre below the horizon)
+                    weight = w * float(self.dni[k])  # W h m-2 per day at normal incidence
+                ls = LightSet((Light(Sun(a, min(e, 90.0), sun_diameter), weight),), method,
+                              rays)
                 if not ls.dark:
                     out.append((k, ls))
             days.append(out)
@@ -328,9 +429,13 @@ class SunHours:
     floor and the highest ceiling of those days, and each day sees it at its own floor
     (:func:`at_floor`): the very values a trace for that day alone gives, up to its
     ceiling (beyond it every ray of the day is hidden either way). So a run over several
-    days is bit for bit the mean of its days, each traced alone."""
+    days is bit for bit the mean of its days, each traced alone.
 
-    def __init__(self, days, n, tick, build_model, inner=1, passes=None):
+    ``slopes`` (the cells' ``(dx_row, dy_row)``, metres) makes it an irradiance run: each
+    step's lit fraction is weighed by the cosine of its incidence on each cell's slope
+    (the steps' weights carry their DNI: :meth:`SunPath.lit_steps`)."""
+
+    def __init__(self, days, n, tick, build_model, inner=1, passes=None, slopes=None):
         # per day: (directions or None, [(LightSet, horizons or None)]); directions:
         # {k: (trace key, the day's floor and ceiling tangents)}
         self.days = days
@@ -340,27 +445,38 @@ class SunHours:
         self.tick = tick
         self.model = build_model  # (LightSet, horizons) -> ShadowModel
         self.inner = inner  # threads for one tile's ray counts (fewer tiles than workers)
+        self.slopes = slopes
 
     def __call__(self, z, tile):
         return self.hours(z, tile).astype(np.float32)[None]
 
     def hours(self, z, tile) -> np.ndarray:
-        """The tile's core's hours of sun per day (float64, NaN = nodata)."""
+        """The tile's core's hours of sun per day (float64, NaN = nodata); with
+        :attr:`slopes`, its direct irradiation (W h m-2 per day)."""
         r0, r1, c0, c1 = tile.core_in_read
         acc = np.zeros((r1 - r0, c1 - c0))
+        normals = None
+        if self.slopes is not None:
+            normals = np.empty((3, r1 - r0, c1 - c0))
+            surface_normals(z, *self.slopes, tile.read[0], r0, r1, c0, c1, normals)
         pyramid = []  # shared by every trace of this tile (built by the first that needs it)
         for traces, days in self.passes:
             for d, shared in self.horizons(z, tile, traces, days, pyramid):
                 steps = self.days[d][1]
                 if shared is not None and steps and \
                         all(light.groups[0] is not None for light, _ in steps):
-                    acc += self._counted_rows(shared, steps)
+                    acc += self._counted_rows(shared, steps) if normals is None else \
+                        self._irradiated_rows(shared, steps, normals)
                     for _ in steps:
                         self.tick()
                     continue
                 for light, horizons in steps:
                     model = self.model(light, shared if shared is not None else horizons)
-                    acc += light.lights[0].weight * model.shade_tile(z, tile)  # its lit share
+                    if normals is None:
+                        acc += light.lights[0].weight * model.shade_tile(z, tile)  # its lit share
+                    else:
+                        acc += light.lights[0].weight * incidence(normals, light.lights[0].sun) \
+                            * model.shade_tile(z, tile)
                     self.tick()
         acc[np.isnan(z[r0:r1, c0:c1])] = np.nan
         return acc
@@ -408,14 +524,32 @@ class SunHours:
         n = self.inner
         if n < 2 or rows < 2 * n:
             return self._counted(shared, steps)
+        return self._in_bands(count_sun_rays, shared, count_arrays(shared, steps))
+
+    def _irradiated_rows(self, shared: Interpolated, steps: list,
+                         normals: np.ndarray) -> np.ndarray:
+        """The steps' direct irradiation over the tile for cells of unit ``normals``
+        (:func:`irradiance_arrays`, the kernel
+        :func:`~demshade.kernels.sunhours.irradiate_sun_rays`), as :meth:`_counted_rows`
+        runs it."""
+        return self._in_bands(irradiate_sun_rays, shared,
+                              irradiance_arrays(shared, steps, normals))
+
+    def _in_bands(self, kernel, shared: Interpolated, args: tuple) -> np.ndarray:
+        """``kernel(angles, *args, r0, r1, out)`` over the tile's rows, in bands of rows on
+        ``inner`` threads."""
+        rows = shared.stack.shape[1]
+        n = self.inner
+        out = np.empty(shared.stack.shape[1:])
+        if n < 2 or rows < 2 * n:
+            kernel(shared.stack, *args, 0, rows, out)
+            return out
         cuts = [rows * k // n for k in range(n + 1)]
         check = checker()  # helper threads do not see the run's context
-        args = count_arrays(shared, steps)
-        out = np.empty(shared.stack.shape[1:])
 
         def band(a, b):
             check()
-            count_sun_rays(shared.stack, *args, a, b, out)
+            kernel(shared.stack, *args, a, b, out)
 
         with ThreadPoolExecutor(n) as pool:
             list(pool.map(band, cuts[:-1], cuts[1:]))
@@ -443,23 +577,49 @@ def lit_rays(shared: Interpolated, light: LightSet) -> np.ndarray:
     return out
 
 
-def count_arrays(shared: Interpolated, steps: list) -> tuple:
+def incidence(normals: np.ndarray, sun) -> np.ndarray:
+    """``max(0, n . s)``: the cosine of ``sun``'s incidence on the cells of unit
+    ``normals`` (east, north, up; NaN kept), ``s`` the unit vector toward its centre."""
+    s = sun_vector(sun)
+    return np.maximum(normals[0] * s[0] + normals[1] * s[1] + normals[2] * s[2], 0.0)
+
+
+def sun_vector(sun) -> tuple:
+    """The unit vector (east, north, up) toward a :class:`~demshade.sun.Sun`'s centre,
+    as the hillshade kernel builds it from the azimuth (grid north) and altitude."""
+    a, az = math.radians(sun.altitude), math.radians(sun.azimuth)
+    return math.cos(a) * math.sin(az), math.cos(a) * math.cos(az), math.sin(a)
+
+
+def irradiance_arrays(shared: Interpolated, steps: list, normals: np.ndarray) -> tuple:
+    """The arguments of :func:`~demshade.kernels.sunhours.irradiate_sun_rays` after the
+    angles: :func:`count_arrays` with one class per step (its weight per ray: DNI x
+    hours), the steps' sun vectors, and the cells' unit ``normals``."""
+    args = count_arrays(shared, steps, per_step=True)
+    suns = np.array([sun_vector(steps[s][0].lights[0].sun) for s in args[-1]],
+                    dtype=np.float64).reshape(-1, 3)
+    return (*args[:10], suns, normals)
+
+
+def count_arrays(shared: Interpolated, steps: list, per_step: bool = False) -> tuple:
     """The steps' ray groups as :func:`~demshade.kernels.sunhours.count_sun_rays` takes
     them: by bracket (the direction each group's azimuth follows), each group's fraction
     ``t``, sorted ray altitudes (radians) and weight class (its step's weight per ray, in
-    order of first use: the order the lit hours are summed in)."""
+    order of first use: the order the lit hours are summed in). ``per_step``: a class
+    for each step (the last array then holds each class's step index, not its rays)."""
     n = shared.n
     brackets: dict = {}  # direction k -> [(t, sorted altitudes, class)]
-    classes: dict = {}  # weight per ray -> [class, rays]
-    for light, _ in steps:
+    classes: dict = {}  # weight per ray (per_step: step) -> [class, rays, weight, step]
+    for s, (light, _) in enumerate(steps):
         w = light.lights[0].weight / light.rays
+        key = s if per_step else w
         for g in light.groups[0]:
             alts = np.sort(np.arctan(g.tan_alt))
             k, t = bracket(g.azimuth, n)
-            if w not in classes:
-                classes[w] = [len(classes), 0]
-            classes[w][1] += alts.size
-            brackets.setdefault(k, []).append((t, alts, classes[w][0]))
+            if key not in classes:
+                classes[key] = [len(classes), 0, w, s]
+            classes[key][1] += alts.size
+            brackets.setdefault(k, []).append((t, alts, classes[key][0]))
     slot_a, slot_b, lo, hi, start, ts, alt_start, alts, klass = ([] for _ in range(9))
     for k, groups in brackets.items():
         slot_a.append(shared.slot[k])
@@ -483,8 +643,8 @@ def count_arrays(shared: Interpolated, steps: list) -> tuple:
             np.array(alt_start, dtype=i64),
             np.concatenate(alts) if alts else np.empty(0, dtype=np.float64),
             np.array(klass, dtype=i64),
-            np.array([w for w in classes], dtype=np.float64),
-            np.array([r for _, r in classes.values()], dtype=i64))
+            np.array([w for _, _, w, _ in classes.values()], dtype=np.float64),
+            np.array([s if per_step else r for _, r, _, s in classes.values()], dtype=i64))
 
 
 def day_groups(uses: list, room: float) -> list:
@@ -635,26 +795,36 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
             passes = [(shared_traces(uses, group), group)
                       for group in day_groups(uses, room + len(used))]
         tick = Ticker(len(plan.tiles) * max(1, len(steps)), progress)
-        return plan, SunHours(work, n, tick, build_model, plan.inner, passes)
+        slopes = None if path.dni is None else (cells.dx, cells.dy)
+        return plan, SunHours(work, n, tick, build_model, plan.inner, passes, slopes)
 
     return build
 
 
 def _what(path, exact, n, plan, compute, shading, zscale):
-    return {"dates": path.days, "steps": int(path.azimuths.size),
+    what = {"dates": path.days, "steps": int(path.azimuths.size),
             "lit_steps": sum(len(steps) for _, steps in compute.days),
             "step_minutes": path.step_hours * 60.0,
             "quality": "exact" if exact else f"interpolated between {n} directions",
             "method": plan.method, "rays": shading["rays"] or "analytic",
             "sun_diameter": shading["sun_diameter"], "maxsearch": shading["maxsearch"],
             "zscale": zscale, "curvature": plan.curv > 0}
+    if path.model is not None:
+        what.update(path.model)
+    return what
+
+
+def _pvlib_version() -> str:
+    import pvlib
+
+    return pvlib.__version__
 
 
 def sun_hours(elevation, *, cellsize=None, lonlat=None, date, to=None, every=DEFAULT_EVERY,
               elevation_m=0.0, convergence=0.0, directions=SUN_DIRECTIONS,
               quality="default", sun_diameter=0.533, rays=10, maxsearch=None, method=None,
               nodata=None, zscale=None, curvature=None, tile_size=None, workers=None,
-              memory_limit=None, progress=None):
+              memory_limit=None, progress=None, irradiance=False, linke_turbidity=None):
     """Hours of direct sun per day (float32, NaN = nodata) on a height field.
 
     ``elevation`` is a 2-D array with ``cellsize=(dx, dy)`` in metres, or a georeferenced
@@ -668,9 +838,16 @@ def sun_hours(elevation, *, cellsize=None, lonlat=None, date, to=None, every=DEF
     otherwise steps are interpolated between horizons toward ``directions`` azimuths (see
     the module docstring). ``rays=None`` is the analytic disc. Other parameters as in
     :func:`demshade.shade`; ``progress(done, total)`` over tiles x time steps.
+
+    ``irradiance=True`` gives instead the clear-sky direct (beam) irradiation on each
+    cell's slope, W h m-2 per day (the mean over the dates): each step's lit fraction times
+    its clear-sky DNI (pvlib's Ineichen-Perez model with ``linke_turbidity``, default
+    :data:`DEFAULT_LINKE_TURBIDITY`, at ``elevation_m``) times the cosine of the sun's
+    incidence on the cell's Horn slope (see the module docstring).
     """
     shading = shading_options(sun_diameter, rays, maxsearch, quality, method, zscale, curvature,
                        tile_size, workers, memory_limit, directions)
+    tl = irradiance_options(irradiance, linke_turbidity)
     dates = dates_of(date, to)
     parse_step(every)
     if lonlat is None:
@@ -684,7 +861,7 @@ def sun_hours(elevation, *, cellsize=None, lonlat=None, date, to=None, every=DEF
         except (TypeError, ValueError):
             raise UsageError(f"lonlat must be (longitude, latitude) in degrees, got "
                              f"{lonlat!r}") from None
-    path = SunPath.over(lon, lat, dates, every, elevation_m, convergence)
+    path = SunPath.over(lon, lat, dates, every, elevation_m, convergence, tl)
     inner = _builder(path, shading, quality == "exact", directions, progress)
 
     def job(zm, cells, stats):
@@ -695,8 +872,7 @@ def sun_hours(elevation, *, cellsize=None, lonlat=None, date, to=None, every=DEF
             zm, plan.tiles, lambda z, tile: compute(z, tile)[0], plan.workers, None,
             depth=lambda: dataarray.halo_depth(plan, cells, plan.horizons.maxsearch, stats))
 
-    return dataarray.run(elevation, job, dataarray.Meaning("hours of direct sun per day",
-                                                           "hour"),
+    return dataarray.run(elevation, job, dataarray.Meaning(*(IRRADIATION if tl else HOURS)),
                          cellsize=cellsize, zscale=zscale, nodata=nodata)
 
 
@@ -736,20 +912,23 @@ def sun_hours_file(src, dst, *, date, to=None, every=DEFAULT_EVERY,
                    maxsearch=None, method=None, band=None, zscale=None, curvature=None,
                    tile_size=None, workers=None, memory_limit=None, creation_options=None,
                    overwrite=False, cog=False, progress=None, on_plan=None,
-                   plan_progress=None):
+                   plan_progress=None, irradiance=False, linke_turbidity=None):
     """Hours of direct sun per day over the DEM ``src`` into a float32 GeoTIFF ``dst`` on
     its grid, the sun placed over the DEM's centre (:func:`place_of`; the DEM needs a
-    CRS). Parameters as :func:`sun_hours` and :func:`demshade.shade_file`; returns a
-    ``RunReport`` (``report.sun`` describes the path)."""
+    CRS); ``irradiance=True``: the clear-sky direct irradiation on the slope, W h m-2 per
+    day, its DNI at the centre cell's elevation. Parameters as :func:`sun_hours` and
+    :func:`demshade.shade_file`; returns a ``RunReport`` (``report.sun`` describes the
+    path)."""
     shading = shading_options(sun_diameter, rays, maxsearch, quality, method, zscale, curvature,
                        tile_size, workers, memory_limit, directions)
+    tl = irradiance_options(irradiance, linke_turbidity)
     dates = dates_of(date, to)
     parse_step(every)
     exact = quality == "exact"
 
     def build(dem, shape, cells, zs, stats):
         lon, lat, elev, conv = place_of(dem, zs)
-        path = SunPath.over(lon, lat, dates, every, elev, conv)
+        path = SunPath.over(lon, lat, dates, every, elev, conv, tl)
         sh = {**shading, "zscale": zs}
         plan, compute = _builder(path, sh, exact, directions, progress)(shape, cells, stats)
         report = report_of(plan, cells, _what(path, exact, directions, plan, compute, sh, zs),
@@ -757,10 +936,11 @@ def sun_hours_file(src, dst, *, date, to=None, every=DEFAULT_EVERY,
         report.sun = path.note
         return plan.tiles, compute, report
 
-    tags = {"DEMSHADE_PRODUCT": "hours of direct sun per day",
+    what, units = IRRADIATION if tl else HOURS
+    tags = {"DEMSHADE_PRODUCT": what,
             "DEMSHADE_DATES": f"{dates[0]}..{dates[-1]}", "DEMSHADE_EVERY": str(every),
             "DEMSHADE_QUALITY": "exact" if exact else f"{directions} directions"}
     return run_file(src, dst, build, 1, band=band, zscale=zscale,
                     creation_options=creation_options, overwrite=overwrite, cog=cog,
-                    descriptions=["hours of direct sun per day"], tags=tags, units="hour",
+                    descriptions=[what], tags=tags, units=units,
                     on_plan=on_plan, plan_progress=plan_progress)

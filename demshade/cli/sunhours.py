@@ -46,27 +46,46 @@ sun_quality_opt = quality_option("default = each time step's horizon interpolate
 @method_opt(("march", "exact", "sweep"))
 @click.option("--maxsearch", type=FiniteFloat(min=0, min_open=True), default=None,
               help="Longest shadow ray, cells (default: unlimited, to the raster edge).")
+@click.option("--irradiance", is_flag=True, default=False,
+              help="Write instead the clear-sky direct (beam) irradiation on each cell's "
+                   "slope, W h m-2 per day: each step's lit disc fraction x its DNI "
+                   "(pvlib's Ineichen-Perez clear sky) x the cosine of incidence on the "
+                   "cell's slope (Horn gradient). No diffuse, reflected light or clouds.")
+@click.option("--linke-turbidity", "linke_turbidity", type=float, default=None,
+              metavar="TL",
+              help="Linke turbidity of --irradiance's clear sky, 1 to 10 (default 3: clear "
+                   "rural air; 2 very clean and dry, 4 to 6 moist or polluted).")
 @run_opts
 @write_opts
 @click.pass_context
 def sunhours(ctx, dem, output, date, to, every, directions, quality, sun_diameter, rays,
-             analytic, method, maxsearch, zscale, curvature, band, workers, tile_size,
-             memory_limit, creation_options, cog, overwrite, as_json, verbose, quiet):
+             analytic, method, maxsearch, irradiance, linke_turbidity, zscale, curvature,
+             band, workers, tile_size, memory_limit, creation_options, cog, overwrite,
+             as_json, verbose, quiet):
     """Hours of direct sun per day on each cell of DEM, into OUTPUT (float32).
 
     The sun's path over the DEM's centre (NREL SPA with refraction, as
     shade --time) is sampled every --every over the 24 hours centred on local
     mean solar noon; each step adds its duration times the fraction of the
     sun's disc the cell sees (counted rays or --analytic, as shade). Several
-    days (--date .. --to) give their mean.
+    days (--date .. --to) give their mean. --irradiance weighs each step by
+    its clear-sky direct irradiance on the cell's slope instead (W h m-2 per
+    day).
 
     \b
     Examples:
       demshade sunhours dem.tif -o june.tif --date 2026-06-21
       demshade sunhours dem.tif -o winter.tif --date 2026-12-01 --to 2026-12-31 --every 20min
       demshade sunhours dem.tif -o s.tif --date 2026-03-20 --quality exact --analytic --json
+      demshade sunhours dem.tif -o beam.tif --date 2026-06-21 --irradiance --linke-turbidity 2.5
     """
-    from ..sunhours import dates_of, parse_step, shading_options, sun_hours_file
+    from ..sunhours import (
+        dates_of,
+        irradiance_options,
+        parse_step,
+        shading_options,
+        sun_hours_file,
+    )
     from ..writing import guard_outputs, parse_creation_options
     from .base import setup_logging
 
@@ -79,6 +98,7 @@ def sunhours(ctx, dem, output, date, to, every, directions, quality, sun_diamete
     parse_step(every)
     shading_options(sun_diameter, rays, maxsearch, quality, method, zscale, curvature, tile_size,
                     workers, memory_limit, directions)
+    irradiance_options(irradiance, linke_turbidity)
     guard_outputs([(output, "geotiff")], [dem], overwrite)
     progress, close = progress_bar(quiet, "step")
 
@@ -94,7 +114,8 @@ def sunhours(ctx, dem, output, date, to, every, directions, quality, sun_diamete
                                 tile_size=tile_size, workers=workers,
                                 memory_limit=memory_limit, creation_options=creation,
                                 overwrite=overwrite, cog=cog, progress=progress,
-                                on_plan=on_plan, plan_progress=planning_bar(quiet))
+                                on_plan=on_plan, plan_progress=planning_bar(quiet),
+                                irradiance=irradiance, linke_turbidity=linke_turbidity)
     finally:
         close()
     report_lines(report, output, verbose)

@@ -15,14 +15,38 @@ blocks all of them: no step is visited. The bound is exact in floating point: fo
 matter: the cells at the floor or over the ceiling are written in one pass, the others marked
 for one ``numpy.arctan`` with ``where=`` (numpy's, not ``math.atan``: where numpy has a
 vector arctangent of its own the two may differ in the last bit).
+
+:func:`irradiate_sun_rays` is the same pass for ``sunhours --irradiance``: each step's
+lit rays weighed per cell by the step's weight per ray (its direct normal irradiance x
+hours) times the cosine of the sun's incidence on the cell's slope, from the unit
+surface normals of :func:`surface_normals` (the Horn gradient of
+:mod:`demshade.kernels.hillshade`, the Lambert term's: ``max(0, n . s)`` is its
+``standard`` hillshade of that sun).
 """
+
+import math
 
 import numpy as np
 from numba import njit
 
 from . import listen_for_compiles
+from .hillshade import _window
 
 listen_for_compiles()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _blocked(a, d, t, alts, k0, k1):
+    """How many of the sorted ray altitudes ``alts[k0:k1]`` lie strictly below the
+    horizon ``h = a + t d`` (``a`` itself where ``t == 0``); all of them where ``h`` is
+    NaN."""
+    h = a if t == 0.0 else a + t * d
+    if h != h:
+        return k1 - k0
+    k = k0
+    while k < k1 and alts[k] < h:
+        k += 1
+    return k - k0
 
 
 @njit(cache=True, nogil=True)
@@ -67,22 +91,100 @@ def count_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_
                             blocked[klass[g], j] += alt_start[g + 1] - alt_start[g]
                         continue
                 for g in range(g0, g1):
-                    t = ts[g]
-                    h = a if t == 0.0 else a + t * d
-                    k0 = alt_start[g]
-                    k1 = alt_start[g + 1]
-                    if h != h:
-                        blocked[klass[g], j] += k1 - k0
-                        continue
-                    k = k0
-                    while k < k1 and alts[k] < h:
-                        k += 1
-                    blocked[klass[g], j] += k - k0
+                    blocked[klass[g], j] += _blocked(a, d, ts[g], alts, alt_start[g],
+                                                     alt_start[g + 1])
         for j in range(cols):
             acc = 0.0
             for c in range(nc):
                 acc += weights[c] * float(class_rays[c] - blocked[c, j])
             out[i, j] = acc
+
+
+@njit(cache=True, nogil=True)
+def irradiate_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start,
+                       alts, step, weights, sun, normals, r0, r1, out):
+    """Direct irradiation of rows ``r0:r1`` into ``out[r0:r1]``: :func:`count_sun_rays`'
+    pass with group ``g``'s lit rays weighed by ``weights[step[g]] * max(0, n . sun[step[g]])``.
+
+    ``weights[s]`` is step ``s``'s weight per ray, ``sun[s]`` its unit sun vector (east,
+    north, up: the disc's centre), ``normals`` ``(3, rows, cols)`` the cells' unit surface
+    normals in the same axes (NaN: nodata, which gets 0 here). The other arguments as
+    :func:`count_sun_rays`' (``step`` in place of ``klass``)."""
+    nq = slot_a.size
+    cols = angles.shape[2]
+    acc = np.zeros(cols)
+    for i in range(r0, r1):
+        acc[:] = 0.0
+        for q in range(nq):
+            ra = angles[slot_a[q], i]
+            rb = angles[slot_b[q], i]
+            low = ray_lo[q]
+            high = ray_hi[q]
+            g0 = group_start[q]
+            g1 = group_start[q + 1]
+            for j in range(cols):
+                nx = normals[0, i, j]
+                ny = normals[1, i, j]
+                nz = normals[2, i, j]
+                if nz != nz:
+                    continue
+                a = ra[j]
+                b = rb[j]
+                d = b - a
+                e = a + d
+                escape = False
+                if e == e:  # (a and b are numbers)
+                    lo = a if a <= e else e
+                    hi = e if a <= e else a
+                    if lo > high:
+                        continue  # every ray of these steps is blocked
+                    escape = hi <= low  # every ray escapes
+                for g in range(g0, g1):
+                    s = step[g]
+                    c = nx * sun[s, 0] + ny * sun[s, 1] + nz * sun[s, 2]
+                    if c <= 0.0:
+                        continue
+                    k0 = alt_start[g]
+                    k1 = alt_start[g + 1]
+                    lit = k1 - k0
+                    if not escape:
+                        lit -= _blocked(a, d, ts[g], alts, k0, k1)
+                    acc[j] += weights[s] * c * float(lit)
+        for j in range(cols):
+            out[i, j] = acc[j]
+
+
+@njit(cache=True, nogil=True)
+def surface_normals(z, dx_row, dy_row, row0, r0, r1, c0, c1, out):
+    """Unit surface normals (east, north, up) of ``z[r0:r1, c0:c1]`` into ``out`` ``(3,
+    r1 - r0, c1 - c0)``, NaN where ``z`` is: the Horn gradient of
+    :func:`demshade.kernels.hillshade.hillshade` (its window, edges extrapolated and
+    nodata neighbours taking the cell's value, as the Lambert term asks: ``edges=True``),
+    ``n = (x, -y, 1) / sqrt(1 + x^2 + y^2)`` with its ``x`` (minus the eastward slope) and
+    ``y`` (the northward slope), so that ``n . s = cos i`` of its ``standard`` mode for
+    the sun vector ``s = (cos a sin A, cos a cos A, sin a)``. Arguments as the hillshade
+    kernel's."""
+    w = np.empty(9, np.float64)
+    for i in range(r0, r1):
+        dx = dx_row[row0 + i]
+        dy = dy_row[row0 + i]
+        for j in range(c0, c1):
+            z0 = z[i, j]
+            if z0 != z0:
+                out[0, i - r0, j - c0] = np.nan
+                out[1, i - r0, j - c0] = np.nan
+                out[2, i - r0, j - c0] = np.nan
+                continue
+            _window(z, i, j, w)
+            for k in range(9):
+                if w[k] != w[k]:
+                    w[k] = z0
+            x = ((w[0] + w[3] + w[3] + w[6]) - (w[2] + w[5] + w[5] + w[8])) / (8.0 * dx)
+            y = ((w[0] + w[1] + w[1] + w[2]) - (w[6] + w[7] + w[7] + w[8])) / (8.0 * dy)
+            r = math.sqrt(1.0 + (x * x + y * y))
+            out[0, i - r0, j - c0] = x / r
+            out[1, i - r0, j - c0] = -y / r
+            out[2, i - r0, j - c0] = 1.0 / r
 
 
 @njit(cache=True, nogil=True)
