@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import demshade
+from demshade.cli.main import cli
 from demshade.kernels import build, dispatch
 
 from conftest import SAMPLE
@@ -164,6 +165,21 @@ def test_a_kernel_module_edited_makes_only_its_kernels_stale(small_build, tmp_pa
                         lambda m: "edited" if m == "intensity" else real(m))
     tables, why = dispatch.load_tables(copy)
     assert why is None and set(tables) == {"raymarch.max_pyramid"}
+
+
+def test_shade_v_says_where_the_kernels_come_from(runner, tmp_path, monkeypatch):
+    args = ["shade", str(SAMPLE / "storml_elev_filled.tif"), "-o", str(tmp_path / "o.tif"), "-v"]
+    res = runner.invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    assert f"demshade: {dispatch.status()}" in res.output
+    monkeypatch.setenv("DEMSHADE_KERNELS", "jit")
+    dispatch.reset()
+    try:
+        res = runner.invoke(cli, [*args, "--overwrite"])
+        assert "demshade: kernels: Numba JIT (the ahead-of-time modules are turned off" in res.output
+    finally:
+        monkeypatch.delenv("DEMSHADE_KERNELS")
+        dispatch.reset()
 
 
 def test_kernels_jit_turns_it_off(monkeypatch):

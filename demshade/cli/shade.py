@@ -175,6 +175,9 @@ def run_shade(ctx: click.Context, dem, output, azimuth, altitude, lights, when, 
                        f"step {o['step']:g}, maxsearch {o['maxsearch'] or 'unlimited'}", err=True)
             click.echo(f"demshade: reach {_fmt_reach(reach)}; {report.tiles} tiles, largest halo "
                        f"top/bottom/left/right {report.halo_max} cells", err=True)
+            from ..kernels import dispatch
+
+            click.echo(f"demshade: {dispatch.status()}", err=True)
             for note in report.notes:
                 click.echo(f"demshade: {note}", err=True)
         if not quiet and sys.stderr.isatty():
