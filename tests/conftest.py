@@ -2,12 +2,16 @@
 
 import os
 import pathlib
+import shutil
 import tempfile
 import tracemalloc
 
 # Every process of the run (this one, and the CLI runs it starts) logs its kernel calls here
 # (demshade.kernels.dispatch): the session fails on a call that the ahead-of-time module lacks.
-os.environ.setdefault("DEMSHADE_KERNEL_LOG", tempfile.mkdtemp(prefix="demshade-kernels-"))
+if "DEMSHADE_KERNEL_LOG" not in os.environ:
+    os.environ["DEMSHADE_KERNEL_LOG"] = _KERNEL_LOG = tempfile.mkdtemp(prefix="demshade-kernels-")
+else:
+    _KERNEL_LOG = None  # the caller's folder: left as it is
 
 import numpy as np
 import pytest
@@ -71,6 +75,8 @@ def pytest_sessionfinish(session, exitstatus):
         for m in misses:
             print("  ", m)
         session.exitstatus = 1
+    if _KERNEL_LOG:
+        shutil.rmtree(_KERNEL_LOG, ignore_errors=True)
 
 
 @pytest.fixture
