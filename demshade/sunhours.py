@@ -83,13 +83,15 @@ SUN_DIRECTIONS = DEFAULT_DIRECTIONS
 #: exact trace proves most cells lit at once and is the cheaper (bench/sunhours.py).
 SWEEP_BELOW = 20.0
 SWEEP_PASSES = 1
-#: Default Linke turbidity of ``--irradiance``: a clear, fairly clean atmosphere (between
-#: the 2 of very clean, dry air and the 4 to 6 of moist or polluted air; Remund et al.,
-#: "Worldwide Linke turbidity information", ISES 2003, whose monthly maps pvlib's
-#: ``lookup_linke_turbidity`` reads).
+#: Default Linke turbidity of ``--irradiance``: the mean over temperate lowlands (about 3;
+#: 2 to 3 in mountains, over 4 in large cities and the tropics, less in dry Arctic air:
+#: the climatological values summarised under "turbidity factor" in the meteorology
+#: references). pvlib's ``lookup_linke_turbidity`` reads monthly maps of it (Remund et al.
+#: 2003) from an HDF5 file, which needs h5py: not used here.
 DEFAULT_LINKE_TURBIDITY = 3.0
-#: The Linke turbidities accepted: 1 is air without aerosols or water vapour (scattering
-#: by the molecules alone); measured values stay under about 8.
+#: The Linke turbidities accepted: 1 is the pure, dry (Rayleigh) atmosphere, by the
+#: definition (the optical thickness over Rayleigh's: CIE term 17-29-107, "total
+#: turbidity factor"); clear skies stay well under 10.
 LINKE_RANGE = (1.0, 10.0)
 #: What the two products' values are (band description, units).
 HOURS = ("hours of direct sun per day", "hour")
@@ -162,8 +164,8 @@ def irradiance_options(irradiance: bool, linke_turbidity) -> float | None:
     lo, hi = LINKE_RANGE
     if not lo <= tl <= hi:
         raise UsageError(f"--linke-turbidity {linke_turbidity!r}: give a Linke turbidity from "
-                         f"{lo:g} (air without aerosols or water vapour) to {hi:g} (e.g. 3 "
-                         "for a clear rural sky)")
+                         f"{lo:g} (the pure, dry atmosphere) to {hi:g} (3, the default, is "
+                         "usual over temperate lowlands)")
     return tl
 
 
@@ -176,16 +178,15 @@ def clear_sky_dni(times, altitudes, elevation_m: float, linke_turbidity: float) 
     extraterrestrial irradiance (``pvlib.irradiance.get_extra_radiation`` of the UTC day
     of the year, Spencer 1971).
     0 with the sun's centre below the horizon."""
-    import pandas as pd
     from pvlib import atmosphere, clearsky, irradiance
 
-    index = pd.DatetimeIndex([pd.Timestamp(t.astimezone(dt.timezone.utc)) for t in times])
+    days = np.array([t.astimezone(dt.timezone.utc).timetuple().tm_yday for t in times],
+                    dtype=np.float64)
     zenith = 90.0 - np.asarray(altitudes, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):  # (the night's zeniths)
         relative = atmosphere.get_relative_airmass(zenith, model="kastenyoung1989")
         absolute = atmosphere.get_absolute_airmass(relative, solar.pressure_at(elevation_m))
-        extra = np.asarray(irradiance.get_extra_radiation(
-            np.asarray(index.day_of_year, dtype=np.float64)), dtype=np.float64)
+        extra = np.asarray(irradiance.get_extra_radiation(days), dtype=np.float64)
         dni = clearsky.ineichen(zenith, absolute, linke_turbidity, altitude=elevation_m,
                                 dni_extra=extra)["dni"]
     dni = np.asarray(dni, dtype=np.float64)

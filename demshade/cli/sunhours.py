@@ -53,8 +53,9 @@ sun_quality_opt = quality_option("default = each time step's horizon interpolate
                    "cell's slope (Horn gradient). No diffuse, reflected light or clouds.")
 @click.option("--linke-turbidity", "linke_turbidity", type=float, default=None,
               metavar="TL",
-              help="Linke turbidity of --irradiance's clear sky, 1 to 10 (default 3: clear "
-                   "rural air; 2 very clean and dry, 4 to 6 moist or polluted).")
+              help="Linke turbidity of --irradiance's clear sky, 1 (pure dry air) to 10 "
+                   "(default 3: temperate lowlands; 2-3 mountains, over 4 cities and the "
+                   "tropics).")
 @run_opts
 @write_opts
 @click.pass_context
