@@ -60,18 +60,18 @@ def pytest_addoption(parser):
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """Every entry-kernel call of the run (all its processes) found its ahead-of-time
-    specialisation where the module is built; ``--record-signatures`` rewrites the list."""
+    """Every entry-kernel call of the run (all its processes) to a kernel built ahead of time
+    found its specialisation; ``--record-signatures`` adds the run's calls to the list."""
     from demshade.kernels import build, dispatch
 
     dispatch._write_log()
-    table, misses, aot = build.read_logs(os.environ["DEMSHADE_KERNEL_LOG"])
+    table, misses = build.read_logs(os.environ["DEMSHADE_KERNEL_LOG"])
     if session.config.getoption("--record-signatures"):
-        build.write_signatures(table)
-        print(f"\nwrote {build.SIGNATURES} ({sum(map(len, table.values()))} signatures)")
-    elif aot and misses:
-        print("\nkernel calls that the ahead-of-time module lacks (pytest --record-signatures, "
-              "then python -m demshade.kernels.build):")
+        build.write_signatures(table)  # added to those there: a partial run removes none
+        print(f"\nadded this run's kernel signatures to {build.SIGNATURES}")
+    elif misses:
+        print("\nkernel calls whose argument types the ahead-of-time modules lack (add them: "
+              "pytest --record-signatures, then python -m demshade.kernels.build):")
         for m in misses:
             print("  ", m)
         session.exitstatus = 1

@@ -46,7 +46,7 @@ def test_typekey_is_numbas_typeof(v):
 
 
 @pytest.mark.parametrize("v", [np.zeros(3, ">f8"), np.zeros(3, np.complex128), "text", [1, 2],
-                               2**70, (), np.zeros(3, object)], ids=repr)
+                               2**70, (), np.zeros(3, object), np.ma.zeros((2, 2))], ids=repr)
 def test_types_the_aot_module_never_takes_go_to_the_jit(v):
     assert dispatch.typekey(v) is None
 
@@ -91,11 +91,12 @@ def test_a_small_build_loads_and_gives_the_jits_bits(small_build):
         np.testing.assert_array_equal(a, b)
     assert got[3] == want[3]
     # the AOT module is a module of its own: it loads no Numba (a fresh interpreter)
-    so = next(small_build.glob("_aot_max_pyramid*.so"))
+    so = next(small_build.glob("_aot_max_pyramid_*.so"))
+    (symbol,) = tables["raymarch.max_pyramid"].symbols.values()
     code = (f"import importlib.util, sys, numpy as np\n"
-            f"s = importlib.util.spec_from_file_location('_aot_max_pyramid', {str(so)!r})\n"
+            f"s = importlib.util.spec_from_file_location({so.name.split('.')[0]!r}, {str(so)!r})\n"
             f"m = importlib.util.module_from_spec(s); s.loader.exec_module(m)\n"
-            f"print(m.max_pyramid__0(np.zeros((4, 4)))[3], 'numba' in sys.modules)")
+            f"print(m.{symbol}(np.zeros((4, 4)))[3], 'numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["3", "False"]
 
@@ -120,27 +121,95 @@ def test_a_stale_or_foreign_build_is_not_loaded(small_build, tmp_path):
 
 @needs_cc
 def test_the_gil_is_released_as_the_jits_nogil_does(small_build):
-    """Two threads in the AOT kernel run side by side (the tile pool relies on it)."""
+    """While the AOT kernel runs on another thread, this one keeps running Python (the tile
+    pool relies on it): a kernel holding the GIL would let it count to almost nothing."""
     import threading
-    import time
 
     tables, _ = dispatch.load_tables(small_build)
     aot = only(tables["raymarch.max_pyramid"])
     z = np.random.default_rng(2).normal(size=(1500, 1500))
     aot(z)
-    t = time.perf_counter()
-    for _ in range(4):
-        aot(z)
-    serial = time.perf_counter() - t
-    threads = [threading.Thread(target=lambda: [aot(z) for _ in range(2)]) for _ in range(2)]
-    t = time.perf_counter()
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
-    parallel = time.perf_counter() - t
-    if os.cpu_count() >= 2:
-        assert parallel < 0.85 * serial, (parallel, serial)
+    worker = threading.Thread(target=lambda: [aot(z) for _ in range(12)])
+    counted = 0
+    worker.start()
+    while worker.is_alive():
+        counted += 1
+    worker.join()
+    assert counted > 20_000, counted
+
+
+@needs_cc
+def test_a_rebuild_under_a_running_process_never_pairs_old_names_with_new_modules(tmp_path):
+    """A process that read the manifest before a rebuild (a new signature, the module
+    replaced) runs the JIT for that kernel, never the new module's functions by the old
+    table (they would take the wrong argument types)."""
+    f64 = [["array", "float64", 2, "C", False]]
+    f32 = [["array", "float32", 2, "C", False]]
+    sigs = tmp_path / "sigs.json"
+    build.write_signatures({"raymarch.max_pyramid": [f64]}, sigs, merge=False)
+    out = tmp_path / "aot"
+    out.mkdir()
+    build.build(sigs, out, log=lambda *_: None, jobs=1)
+    old, _ = dispatch.load_tables(out)
+    build.write_signatures({"raymarch.max_pyramid": [f32, f64]}, sigs, merge=False)
+    build.build(sigs, out, log=lambda *_: None, jobs=1)
+    key = tuple(dispatch._freeze(k) for k in f64)
+    assert old["raymarch.max_pyramid"].get(key) is None  # its module is gone: the JIT runs
+    new, why = dispatch.load_tables(out)
+    assert why is None and len(new["raymarch.max_pyramid"]) == 2
+    z = np.arange(20.0).reshape(4, 5)
+    np.testing.assert_array_equal(new["raymarch.max_pyramid"].get(key)(z)[0],
+                                  dispatch.max_pyramid.jit(z)[0])
+    # a module that is not the one the manifest names (truncated, replaced) is not loaded
+    # (in a copy: this process has the module mapped)
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (so,) = copy.glob("_aot_max_pyramid_*.so")
+    so.write_bytes(so.read_bytes()[:20_000])
+    again, why = dispatch.load_tables(copy)
+    assert why is None and again["raymarch.max_pyramid"].get(key) is None
+
+
+def test_the_fingerprint_follows_the_kernel_modules_a_module_imports(tmp_path):
+    """Kernels compiled from a module that imports another module's helpers are stale when
+    either changes; a module that imports neither is not."""
+    for f in dispatch.HERE.glob("*.py"):
+        shutil.copy(f, tmp_path / f.name)
+    (tmp_path / "a.py").write_text("from . import listen_for_compiles\nfrom .b import helper\n")
+    (tmp_path / "b.py").write_text("from . import (\n    c,  # more\n)\n")
+    (tmp_path / "c.py").write_text("x = 1\n")
+    assert dispatch.sources_of("a", tmp_path) == ["__init__", "a", "b", "build", "c"]
+    before = {m: dispatch.fingerprint(m, tmp_path) for m in ("a", "raymarch")}
+    (tmp_path / "c.py").write_text("x = 2\n")
+    after = {m: dispatch.fingerprint(m, tmp_path) for m in ("a", "raymarch")}
+    assert before["a"] != after["a"] and before["raymarch"] == after["raymarch"]
+    # and this package's own: a kernel module that takes another's helper depends on it
+    for module in {k.module for k in dispatch.ENTRY.values()}:
+        src = (dispatch.HERE / f"{module}.py").read_text()
+        for other in {k.module for k in dispatch.ENTRY.values()} - {module}:
+            if f"from .{other} import" in src:
+                assert other in dispatch.sources_of(module)
+
+
+@needs_cc
+def test_a_stale_kernel_is_no_miss_and_a_missing_signature_is(small_build, monkeypatch):
+    tables, _ = dispatch.load_tables(small_build)
+    monkeypatch.setattr(dispatch, "_LOG", "on")
+    monkeypatch.setattr(dispatch, "MISSES", set())
+    monkeypatch.setattr(dispatch, "_STATE", {"tables": tables, "why": None})
+    monkeypatch.setattr(dispatch, "CALLS", {})
+    try:
+        for k in dispatch.ENTRY.values():
+            k._table = None
+        z = np.zeros((3, 4))
+        dispatch.max_pyramid(z)  # built, this signature: no miss
+        dispatch.max_pyramid(z.astype(np.float32))  # built, not this signature: a miss
+        dispatch.sky_accumulate(np.zeros((2, 3)), False, np.zeros((2, 3)))  # not built
+        assert {q for q, _ in dispatch.MISSES} == {"raymarch.max_pyramid"}
+        assert len(dispatch.MISSES) == 1
+    finally:
+        for k in dispatch.ENTRY.values():
+            k._table = None
 
 
 def _current():
@@ -212,7 +281,8 @@ def test_a_cli_run_with_the_module_loads_no_numba(tmp_path):
 def _both(monkeypatch, call):
     """``call()`` with the AOT module (where built), then with the JIT alone."""
     dispatch.reset()
-    assert dispatch.aot_tables() or not HAS_CC, dispatch.status()
+    # every kernel current: a stale one would compare the JIT with itself
+    assert set(dispatch.aot_tables()) == set(dispatch.ENTRY) or not HAS_CC, dispatch.status()
     aot = call()
     monkeypatch.setenv("DEMSHADE_KERNELS", "jit")
     dispatch.reset()

@@ -12,15 +12,16 @@ with (``pytest --record-signatures`` rewrites it; the suite fails on a call that
 built module lacks).
 
 The kernels are compiled exactly as the JIT compiles them (no fast-math, the same
-source), releasing the GIL as ``nogil=True`` does, for this machine's CPU (``--cpu``:
-``host``, the default, or an LLVM CPU name; the manifest records it, and a module built
-for another machine is not loaded there).
+source), releasing the GIL as ``nogil=True`` does, for this machine's CPU (the manifest's
+fingerprints hold its instruction sets: a module built for another machine is not loaded
+there). Needs setuptools (numba.pycc imports it).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import json
 import multiprocessing
 import os
@@ -73,23 +74,37 @@ def _releasing_the_gil():
 
 
 def _compiler() -> str | None:
-    cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
-    return shutil.which(cc) or shutil.which("cc")
+    """The C compiler numba.pycc will call: ``$CC`` where set, else Python's own."""
+    cc = (os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc").split()[0]
+    return shutil.which(cc)
 
 
 def cannot_build() -> str | None:
-    """Why this machine cannot build the AOT modules (no C compiler, no Python headers),
-    or None."""
+    """Why this machine cannot build the AOT modules (no C compiler, no Python headers, no
+    setuptools for numba.pycc), or None."""
+    import importlib.util
+
     if _compiler() is None:
-        return "no C compiler (cc) found: install one (Debian: apt-get install gcc)"
+        return ("no C compiler found (cc, or $CC): install one (Debian: apt-get install gcc)")
     if not (Path(sysconfig.get_paths()["include"]) / "Python.h").is_file():
         return "no Python headers (Python.h) found: install them (Debian: apt-get install python3-dev)"
+    if importlib.util.find_spec("setuptools") is None:
+        return "numba.pycc needs setuptools: pip install setuptools"
     return None
 
 
-def _build_one(qualname: str, keys: list, tmp: str, cpu: str) -> dict:
+def symbol_of(name: str, key) -> str:
+    """The exported name of kernel ``name``'s specialisation for argument types ``key``
+    (from the key itself: a manifest never names another signature's function)."""
+    digest = hashlib.sha1(json.dumps(key).encode()).hexdigest()[:12]
+    return f"{name}__{digest}"
+
+
+def _build_one(qualname: str, keys: list, tmp: str) -> dict:
     """Compile one entry kernel's specialisations into its own extension module in ``tmp``
-    (run in a worker process); returns its manifest entry."""
+    (run in a worker process); returns its manifest entry. The module's name holds a hash
+    of its sources and signatures, so a rebuild never reuses the path of a module that a
+    running process may still import."""
     import warnings
 
     with warnings.catch_warnings():
@@ -97,24 +112,27 @@ def _build_one(qualname: str, keys: list, tmp: str, cpu: str) -> dict:
         from numba.pycc import CC
     kernel = dispatch.ENTRY[qualname]
     jit = kernel.jit
-    cc = CC(f"{dispatch.AOT_NAME}_{kernel.name}")
-    cc.target_cpu = "" if cpu == "generic" else cpu
+    fingerprint = dispatch.fingerprint(kernel.module)
+    build_id = hashlib.sha1((fingerprint + json.dumps(keys)).encode()).hexdigest()[:10]
+    cc = CC(f"{dispatch.AOT_NAME}_{kernel.name}_{build_id}")
+    cc.target_cpu = "host"  # the manifest's fingerprint holds this CPU's flags
     cc.verbose = False
     cc.output_dir = tmp
     exports = []
-    for i, key in enumerate(keys):
+    for key in keys:
         args = tuple(numba_type(dispatch._freeze(k)) for k in key)
         jit.compile(args)  # for its return type (and a check that it types)
-        symbol = f"{kernel.name}__{i}"
+        symbol = symbol_of(kernel.name, key)
         cc.export(symbol, jit.overloads[args].signature)(jit.py_func)
         exports.append([key, symbol])
     with _releasing_the_gil():
         cc.compile()
-    return {"module": cc.output_file, "exports": exports,
-            "fingerprint": dispatch.fingerprint(kernel.module)}
+    digest = hashlib.sha256((Path(tmp) / cc.output_file).read_bytes()).hexdigest()
+    return {"module": cc.output_file, "sha256": digest, "exports": exports,
+            "fingerprint": fingerprint}
 
 
-def build(signatures: Path = SIGNATURES, out_dir: Path = dispatch.HERE, cpu: str = "host",
+def build(signatures: Path = SIGNATURES, out_dir: Path = dispatch.HERE,
           only: set | None = None, log=print, jobs: int | None = None) -> Path:
     """Compile the entry kernels' specialisations listed in ``signatures`` into
     ``out_dir`` (``_aot_<kernel>*.so`` and ``_aot.json``), ``jobs`` kernels at a time
@@ -137,17 +155,18 @@ def build(signatures: Path = SIGNATURES, out_dir: Path = dispatch.HERE, cpu: str
         if jobs > 1:
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(jobs, mp_context=context) as pool:
-                built = list(pool.map(_build_one, *zip(*[(q, k, tmp, cpu) for q, k in todo])))
+                built = list(pool.map(_build_one, *zip(*[(q, k, tmp) for q, k in todo])))
         else:
-            built = [_build_one(q, k, tmp, cpu) for q, k in todo]
+            built = [_build_one(q, k, tmp) for q, k in todo]
         entries = {q: entry for (q, _), entry in zip(todo, built)}
         manifest.unlink(missing_ok=True)  # no process may pair new modules with an old manifest
-        for old in out_dir.glob(f"{dispatch.AOT_NAME}_*"):
-            old.unlink()
+        for kernel in dispatch.ENTRY.values():  # this build's modules, and nothing else
+            for old in out_dir.glob(f"{dispatch.AOT_NAME}_{kernel.name}_*"):
+                old.unlink()
         for entry in entries.values():
             os.replace(Path(tmp) / entry["module"], out_dir / entry["module"])
         part = Path(tmp) / manifest.name
-        part.write_text(json.dumps({"numba": numba.__version__, "cpu": cpu, "kernels": entries},
+        part.write_text(json.dumps({"numba": numba.__version__, "cpu": "host", "kernels": entries},
                                    indent=1) + "\n")
         os.replace(part, manifest)
     n = sum(len(e["exports"]) for e in entries.values())
@@ -156,24 +175,28 @@ def build(signatures: Path = SIGNATURES, out_dir: Path = dispatch.HERE, cpu: str
     return manifest
 
 
-def read_logs(folder: Path) -> tuple[dict, list, bool]:
+def read_logs(folder: Path) -> tuple[dict, list]:
     """The kernel logs of :mod:`dispatch` (``DEMSHADE_KERNEL_LOG``) in ``folder``, merged:
-    ``({"module.kernel": [argument types, ...]}, misses, whether any process ran AOT)``."""
+    ``({"module.kernel": [argument types, ...]}, misses)``."""
     calls: dict = {}
     misses: set = set()
-    aot = False
     for f in sorted(Path(folder).glob("*.json")):
         entry = json.loads(f.read_text())
-        aot |= entry["aot"]
         for q, keys in entry["calls"].items():
             calls.setdefault(q, set()).update(json.dumps(k) for k in keys)
         misses.update(json.dumps(m) for m in entry["misses"])
     table = {q: [json.loads(k) for k in sorted(keys)] for q, keys in sorted(calls.items())}
-    return table, [json.loads(m) for m in sorted(misses)], aot
+    return table, [json.loads(m) for m in sorted(misses)]
 
 
-def write_signatures(table: dict, path: Path = SIGNATURES) -> None:
-    """``signatures.json``: the argument types each entry kernel is built for."""
+def write_signatures(table: dict, path: Path = SIGNATURES, merge: bool = True) -> None:
+    """``signatures.json``: the argument types each entry kernel is built for; ``merge``
+    adds ``table``'s to those already there (a partial test run removes none)."""
+    if merge and Path(path).is_file():
+        old = json.loads(Path(path).read_text())
+        table = {q: sorted({json.dumps(k) for k in old.get(q, []) + table.get(q, [])})
+                 for q in sorted(set(old) | set(table))}
+        table = {q: [json.loads(k) for k in keys] for q, keys in table.items()}
     lines = []
     for q, keys in table.items():
         rows = ",\n".join(f"  {json.dumps(k)}" for k in keys)
@@ -184,13 +207,12 @@ def write_signatures(table: dict, path: Path = SIGNATURES) -> None:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m demshade.kernels.build", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--cpu", default="host", help="LLVM target CPU: host (default) or generic")
     p.add_argument("--signatures", type=Path, default=SIGNATURES)
     p.add_argument("-o", "--out-dir", type=Path, default=dispatch.HERE)
     p.add_argument("-j", "--jobs", type=int, default=None, help="kernels compiled at a time")
     args = p.parse_args(argv)
     try:
-        build(args.signatures, args.out_dir, args.cpu, jobs=args.jobs)
+        build(args.signatures, args.out_dir, jobs=args.jobs)
     except Exception as e:  # noqa: BLE001  (a build tool: one line, and the JIT stays)
         print(f"demshade: kernels not compiled ahead of time ({e}); Numba's JIT runs them",
               file=sys.stderr)

@@ -35,6 +35,7 @@ import importlib.util
 import json
 import os
 import platform
+import re
 import sys
 import threading
 from pathlib import Path
@@ -51,10 +52,11 @@ COMMON_SOURCES = ("__init__", "build")
 
 _LOCK = threading.Lock()
 _STATE: dict = {}
-#: ``{"module.kernel": {argument types}}`` of every call in this process, and the calls that
-#: found no AOT specialisation while the AOT module was in use: kept where
-#: ``DEMSHADE_KERNEL_LOG=DIR`` is set, and written to ``DIR/<pid>.json`` at exit (the test
-#: suite sets it, fails on any miss, and can write ``signatures.json`` from the calls).
+#: ``{"module.kernel": {argument types}}`` of every call in this process, and the calls of a
+#: kernel built ahead of time (and current) that found no specialisation for their argument
+#: types: kept where ``DEMSHADE_KERNEL_LOG=DIR`` is set, and written to ``DIR/<pid>.json``
+#: at exit (the test suite sets it, fails on any miss, and can add the calls to
+#: ``signatures.json``). A stale kernel's calls are no misses: its signatures are there.
 CALLS: dict = {}
 MISSES: set = set()
 _LOG = os.environ.get("DEMSHADE_KERNEL_LOG")
@@ -63,8 +65,7 @@ _LOG = os.environ.get("DEMSHADE_KERNEL_LOG")
 def _write_log():
     if not (CALLS or MISSES):
         return
-    entry = {"aot": bool(_STATE.get("tables")),
-             "calls": {q: sorted(keys, key=json.dumps) for q, keys in CALLS.items()},
+    entry = {"calls": {q: sorted(keys, key=json.dumps) for q, keys in CALLS.items()},
              "misses": sorted(MISSES, key=json.dumps)}
     with contextlib.suppress(OSError):
         Path(_LOG, f"{os.getpid()}.json").write_text(json.dumps(entry))
@@ -74,15 +75,54 @@ if _LOG:
     atexit.register(_write_log)
 
 
-def fingerprint(module: str) -> str:
-    """What the AOT build of a kernel of ``module`` (``"raymarch"``, ...) must match: that
-    module's source and the common ones, Python, NumPy and the machine (its CPU's
-    instruction sets: the modules are compiled for the CPU they are built on). Editing one
-    kernel module makes only its kernels stale."""
+_IMPORT = re.compile(r"from\s+\.(\w*)\s+import\s+(.*)")
+
+
+def _relative_imports(source: str) -> list[str]:
+    """The names a source imports relatively: ``x`` of ``from .x import ...`` and each
+    name of ``from . import a, b as c`` (parenthesised lists over several lines too)."""
+    found, lines = [], iter(source.splitlines())
+    for line in lines:
+        m = _IMPORT.match(line.strip())
+        if not m:
+            continue
+        if m.group(1):
+            found.append(m.group(1))
+            continue
+        names = m.group(2).split("#")[0]
+        while "(" in names and ")" not in names:
+            names += " " + next(lines, ")").split("#")[0]
+        for name in names.strip("() ").replace(")", "").split(","):
+            if name.strip():
+                found.append(name.split()[0])
+    return found
+
+
+def sources_of(module: str, folder: Path = HERE) -> list[str]:
+    """The kernel modules whose source the kernels of ``module`` are compiled from: itself,
+    the common ones, and every kernel module it imports (``from .x import ...`` or
+    ``from . import x``), transitively."""
+    todo, seen = [module, *COMMON_SOURCES], set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        for n in _relative_imports((folder / f"{name}.py").read_text()):
+            if n != "dispatch" and (folder / f"{n}.py").is_file():  # (this module: no kernels)
+                todo.append(n)
+    return sorted(seen)
+
+
+def fingerprint(module: str, folder: Path = HERE) -> str:
+    """What the AOT build of a kernel of ``module`` (``"raymarch"``, ...) must match: the
+    sources it is compiled from (:func:`sources_of`), Python, NumPy and the machine (its
+    CPU's instruction sets: the modules are compiled for the CPU they are built on).
+    Editing one kernel module makes only the kernels compiled from it stale."""
     h = hashlib.sha256()
-    for name in (*COMMON_SOURCES, module):
+    for name in sources_of(module, folder):
         h.update(name.encode())
-        h.update((HERE / f"{name}.py").read_bytes())
+        h.update((folder / f"{name}.py").read_bytes())
     h.update(f"{sys.version}|{np.__version__}|{platform.machine()}|{_cpu()}".encode())
     return h.hexdigest()
 
@@ -103,6 +143,8 @@ def typekey(v):
     (``("array", dtype, ndim, layout, readonly)``, a dtype name, ``("tuple", ...)`` or
     ``"none"``); ``None`` for a value this module does not dispatch (the JIT then runs)."""
     if isinstance(v, np.ndarray):
+        if type(v) is not np.ndarray and isinstance(v, np.ma.MaskedArray):
+            return None  # Numba refuses masked arrays: so does the JIT path
         f = v.flags
         if not f.aligned or v.dtype.byteorder == ">" or v.dtype.kind not in "fiub":
             return None
@@ -162,7 +204,8 @@ def load_tables(folder: Path, package: str | None = None) -> tuple[dict, str | N
         if not current:
             return {}, "stale: the kernels, Python, NumPy or machine changed since they were built"
         tables = {q: _Table(Path(folder) / entry["module"], package,
-                            {_freeze(key): symbol for key, symbol in entry["exports"]})
+                            {_freeze(key): symbol for key, symbol in entry["exports"]},
+                            entry["sha256"])
                   for q, entry in current.items()}
     except (KeyError, TypeError, ValueError, OSError, AttributeError) as e:
         return {}, f"cannot be read ({e})"
@@ -176,8 +219,9 @@ class _Table:
     """One kernel's AOT module: ``get(argument types)`` gives the compiled function, or
     None. The module is imported on the first ``get``."""
 
-    def __init__(self, path: Path, package: str | None, symbols: dict):
+    def __init__(self, path: Path, package: str | None, symbols: dict, digest: str | None):
         self.path = path
+        self.digest = digest
         self.name = path.name.split(".")[0]
         if package:
             self.name = f"{package}.{self.name}"
@@ -201,6 +245,9 @@ class _Table:
         with _LOCK:
             module = sys.modules.get(self.name)
             if module is None or Path(getattr(module, "__file__", "")) != self.path:
+                data = self.path.read_bytes()
+                if self.digest and hashlib.sha256(data).hexdigest() != self.digest:
+                    raise ImportError(f"{self.path.name} is not the module the manifest names")
                 spec = importlib.util.spec_from_file_location(self.name, self.path)
                 module = importlib.util.module_from_spec(spec)
                 spec.loader.exec_module(module)
@@ -256,7 +303,7 @@ class Kernel:
             f = table.get(key)
             if _LOG:
                 CALLS.setdefault(self.qualname, set()).add(key)
-                if f is None and aot_tables():
+                if f is None and table:
                     MISSES.add((self.qualname, key))
             if f is not None:
                 return f(*args)
