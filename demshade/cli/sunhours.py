@@ -51,7 +51,7 @@ sun_quality_opt = quality_option("default = each time step's horizon interpolate
                    "slope, W h m-2 per day: each step's lit disc fraction x its DNI "
                    "(pvlib's Ineichen-Perez clear sky) x the cosine of incidence on the "
                    "cell's slope (Horn gradient). No diffuse, reflected light or clouds.")
-@click.option("--linke-turbidity", "linke_turbidity", type=float, default=None,
+@click.option("--linke-turbidity", "linke_turbidity", type=FiniteFloat(), default=None,
               metavar="TL",
               help="Linke turbidity of --irradiance's clear sky, 1 (pure dry air) to 10 "
                    "(default 3: temperate lowlands; 2-3 mountains, over 4 cities and the "
