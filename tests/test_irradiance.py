@@ -337,3 +337,19 @@ def test_sun_path_dni_is_the_solar_codes_positions():
     assert [k for k, _ in lit] == [k for k in range(24) if p.dni[k] > 0]
     for k, ls in lit:
         assert ls.lights[0].weight == 1.0 * p.dni[k]
+
+
+def test_dataarray_gives_the_file_answer(tmp_path):
+    rioxarray = pytest.importorskip("rioxarray")
+    z = rough_terrain(30, 36, seed=5, relief=400.0).astype("float32") + 900
+    z[4, 5] = -9999.0
+    dem = write_tif(tmp_path / "dem.tif", z, nodata=-9999.0)  # UTM 12N, 30 m
+    out = tmp_path / "beam.tif"
+    kw = dict(date="2026-06-21", every="30min", irradiance=True, linke_turbidity=4.0)
+    demshade.sun_hours_file(dem, str(out), **kw)
+    with rasterio.open(out) as ds:
+        want = ds.read(1, masked=True).filled(np.nan)
+    got = demshade.sun_hours(rioxarray.open_rasterio(dem, masked=True), **kw)
+    assert got.attrs["units"] == "W h m-2 day-1" and "irradiation" in got.attrs["long_name"]
+    np.testing.assert_array_equal(np.asarray(got).squeeze(), want)
+    assert np.nanmax(want) > 5000.0 and np.isnan(want[4, 5])
