@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 import rasterio
 from rasterio.transform import from_origin
-from test_sunhours import day_steps, random_tangents, shared_of
 
 import demshade
 from demshade import solar
@@ -19,6 +18,7 @@ from demshade.cli.main import cli
 from demshade.sun import disc_fraction_above
 
 from conftest import rough_terrain, write_tif
+from sun_scenes import day_steps, random_tangents, shared_of
 
 LON, LAT = -105.6, 46.0
 
