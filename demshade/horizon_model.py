@@ -115,6 +115,42 @@ def _wide(W: float) -> int:
     return max(1, math.ceil(W)) if W > 0 else 1
 
 
+class FarFields:
+    """The sweep's far fields (its horizon over a tile's whole read window) kept for the
+    other tiles of one run that read the same window, within ``budget`` bytes.
+
+    With a low sun the halo of every tile can reach over the whole raster: each tile then
+    sweeps the same window again, toward each low-sun direction (sun hours at 2000^2: 60 %
+    of a day). A far field depends only on the read window, the azimuth and the model's
+    floor, near field, passes and curvature (the key), so a kept one gives the same bits.
+    Only ``shared`` read windows (those of two tiles or more) are kept. Plain data: pickled
+    (Dask), it arrives empty."""
+
+    def __init__(self, budget: float, shared):
+        self.budget = float(budget)
+        self.shared = frozenset(tuple(r) for r in shared)
+        self.kept: dict = {}
+        self.used = 0
+
+    def key(self, tile: Tile, az: float, model) -> tuple | None:
+        read = tuple(tile.read)
+        if read not in self.shared or self.budget <= 0:
+            return None
+        return read, float(az), model.tan_low, model.near, model.passes, model.curv
+
+    def get(self, key):
+        return self.kept.get(key)
+
+    def put(self, key, far: np.ndarray) -> None:
+        if key in self.kept or self.used + far.nbytes > self.budget:
+            return  # (two tiles racing for one key: the second is dropped, the same bits)
+        self.kept[key] = far
+        self.used += far.nbytes
+
+    def __reduce__(self):
+        return FarFields, (self.budget, self.shared)
+
+
 @dataclass(frozen=True, eq=False)
 class HorizonModel:
     """Horizon tangents per azimuth over tile cores of one raster.
@@ -243,14 +279,16 @@ class HorizonModel:
         return self._dirs[az]
 
     def horizon(self, z: np.ndarray, tile: Tile, az: float, ceil: float = math.inf,
-                pyramid: list | None = None) -> np.ndarray:
+                pyramid: list | None = None, far: FarFields | None = None) -> np.ndarray:
         """Tangent of the horizon toward ``az`` over the tile's core (float64).
 
         ``z`` is the tile's read window (metres, NaN = nodata); NaN cells give NaN
         (or the floor, for ``march``). Horizons below :attr:`tan_low` are reported
         as it; those above ``ceil`` (a tangent) may be reported as any value above
         it (traces stop there). ``pyramid`` is a list that holds :func:`max_pyramid`
-        of ``z`` once a trace needs it (shared between azimuths of one tile).
+        of ``z`` once a trace needs it (shared between azimuths of one tile). ``far``
+        (:class:`FarFields`) lets the sweep keep its far field over the read window for
+        the run's other tiles with the same read window.
         """
         if pyramid is None:
             pyramid = []
@@ -258,19 +296,19 @@ class HorizonModel:
         out = np.empty((r1 - r0, c1 - c0))
         rr = slice(tile.read[0], tile.read[1])
         band = tuple(a[rr] for a in self._bands[az])  # the paths' own directions
-        res = self._trace(self, z, tile, az, band, out, ceil, pyramid)
+        res = self._trace(self, z, tile, az, band, out, ceil, pyramid, far)
         return out if res is None else res
 
     # -- the traces (one is chosen when the model is built) ---------------------------
-    def _march(self, z, tile, az, band, out, ceil, pyramid):
+    def _march(self, z, tile, az, band, out, ceil, pyramid, far=None):
         r0, r1, c0, c1 = tile.core_in_read
         march_horizon(z, *band, self.step, self.maxsearch, self.zmax, self.curv,
                       self.tan_low, r0, r1, c0, c1, out)
 
-    def _plain(self, z, tile, az, band, out, ceil, pyramid):
+    def _plain(self, z, tile, az, band, out, ceil, pyramid, far=None):
         self._exact(z, band, self.maxsearch, tile, out, ceil, pyramid)
 
-    def _sweep(self, z, tile, az, band, out, ceil, pyramid):
+    def _sweep(self, z, tile, az, band, out, ceil, pyramid, far=None):
         r0, r1, c0, c1 = tile.core_in_read
         rr = slice(tile.read[0], tile.read[1])
         vr, vc, _ = (a[rr] for a in self._dirs[az])
@@ -284,6 +322,12 @@ class HorizonModel:
         # near field: exact over the first ``near`` rows (columns) toward the sun
         v = np.abs(vc if g.transpose else vr)
         self._exact(z, band, self.near / max(float(v.min()), 1e-12), tile, out, ceil)
+        # the far field covers the whole read window: another tile of the run with the same
+        # read window (a low sun's halo over the whole raster) may have swept it already
+        key = far.key(tile, az, self) if far is not None else None
+        kept = far.get(key) if key is not None else None
+        if kept is not None:
+            return np.maximum(out, kept[r0:r1, c0:c1])
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
@@ -312,9 +356,12 @@ class HorizonModel:
         finally:
             if pool is not None:
                 pool.shutdown()
-        return np.maximum(out, g.unorient(best)[r0:r1, c0:c1])
+        full = g.unorient(best)
+        if key is not None:
+            far.put(key, full)
+        return np.maximum(out, full[r0:r1, c0:c1])
 
-    def _bounded(self, z, tile, az, band, out, ceil, pyramid):
+    def _bounded(self, z, tile, az, band, out, ceil, pyramid, far=None):
         """The exact horizon, traced only where the answer is not already certain.
 
         The nearest row toward the sun is traced exactly for every cell (most need

@@ -52,6 +52,7 @@ the same pass (:func:`demshade.kernels.sunhours.irradiate_sun_rays`).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import datetime as dt
 import math
@@ -64,6 +65,7 @@ from . import dataarray, provenance, solar
 from .engine import checker, checkpoint
 from .errors import InputError, UsageError
 from .horizon_angles import DEFAULT_DIRECTIONS, Ticker, directions_azimuths, report_of, run_file
+from .horizon_model import FarFields
 from .kernels.dispatch import count_sun_rays, irradiate_sun_rays, split_angles, surface_normals
 from .options import HORIZON_METHODS, METHODS, human_mb, resolve_options
 from .planning import azimuth_table_bytes, plan_sized, sweep_tile_size
@@ -436,7 +438,8 @@ class SunHours:
     step's lit fraction is weighed by the cosine of its incidence on each cell's slope
     (the steps' weights carry their DNI: :meth:`SunPath.lit_steps`)."""
 
-    def __init__(self, days, n, tick, build_model, inner=1, passes=None, slopes=None):
+    def __init__(self, days, n, tick, build_model, inner=1, passes=None, slopes=None,
+                 far=None):
         # per day: (directions or None, [(LightSet, horizons or None)]); directions:
         # {k: (trace key, the day's floor and ceiling tangents)}
         self.days = days
@@ -447,6 +450,7 @@ class SunHours:
         self.model = build_model  # (LightSet, horizons) -> ShadowModel
         self.inner = inner  # threads for one tile's ray counts (fewer tiles than workers)
         self.slopes = slopes
+        self.far = far  # the sweep's far fields, kept between tiles (horizon_model.FarFields)
 
     def __call__(self, z, tile):
         return self.hours(z, tile).astype(np.float32)[None]
@@ -510,7 +514,7 @@ class SunHours:
                 if key not in traced:
                     checkpoint()  # a cancelled run stops between kernel calls
                     h, ceil = traces[key]
-                    traced[key] = h.horizon(z, tile, h.azimuths[0], ceil, pyramid)
+                    traced[key] = h.horizon(z, tile, h.azimuths[0], ceil, pyramid, self.far)
                 tangents[k] = traced[key]
                 floors[k] = floor
                 ceilings[k] = ceiling
@@ -768,7 +772,7 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
             return ShadowModel(light, horizons, cells.dx, cells.dy, template.zmax, plan.step,
                                opts.maxsearch, plan.curv, False)
 
-        work, uses = [], []
+        work, uses, far = [], [], None
         for day, used_day in zip(probe, days, strict=True):
             sets = day if plan.method == "exact" else \
                 [LightSet(ls.lights, plan.method, rays) for ls in day]
@@ -792,12 +796,20 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
             # within --memory-limit (one day at a time always runs, as a day alone does)
             core = max((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in plan.tiles)
             conc = max(1, min(plan.workers, len(plan.tiles)))
-            room = (opts.memory_mb - plan.memory_mb - tables) * 2 ** 20 / (8.0 * core * conc)
+            spare = (opts.memory_mb - plan.memory_mb - tables) * 2 ** 20
+            # tiles that read the same window (a low sun's halo over the whole raster) share
+            # the sweep's far fields: half the spare memory keeps them, half more traces
+            reads = collections.Counter(tuple(t.read) for t in plan.tiles)
+            shared_reads = {r for r, c in reads.items() if c > 1}
+            if shared_reads and any(h.kind == "sweep" for u in uses for h, _, _ in u.values()):
+                far = FarFields(spare / 2, shared_reads)
+                spare -= far.budget
+            room = spare / (8.0 * core * conc)
             passes = [(shared_traces(uses, group), group)
                       for group in day_groups(uses, room + len(used))]
         tick = Ticker(len(plan.tiles) * max(1, len(steps)), progress)
         slopes = None if path.dni is None else (cells.dx, cells.dy)
-        return plan, SunHours(work, n, tick, build_model, plan.inner, passes, slopes)
+        return plan, SunHours(work, n, tick, build_model, plan.inner, passes, slopes, far)
 
     return build
 

@@ -201,6 +201,54 @@ def test_tiled_equals_untiled_on_rugged_terrain():
     np.testing.assert_array_equal(whole, tiled)
 
 
+def test_tiles_that_read_one_window_share_the_sweeps_far_fields(monkeypatch):
+    """A low sun's halo covers the whole raster: every tile reads the same window, and the
+    sweep toward a direction runs once for all of them (within the spare memory), with the
+    same bits as each tile sweeping it again."""
+    from demshade import horizon_model
+
+    z = rough_terrain(220, 230, seed=7, relief=1500.0) + 300.0
+    kw = dict(cellsize=(30.0, 30.0), lonlat=(-73.5, -46.6), date="2026-12-21", every="20min",
+              tile_size=64, workers=2)
+    calls = []
+    real = horizon_model.sweep_horizon
+
+    def counted(*a):
+        calls.append(1)
+        return real(*a)
+
+    monkeypatch.setattr(horizon_model, "sweep_horizon", counted)
+    shared = demshade.sun_hours(z, **kw)
+    with_far = len(calls)
+    calls.clear()
+    monkeypatch.setattr(horizon_model.FarFields, "put", lambda self, key, far: None)
+    alone = demshade.sun_hours(z, **kw)
+    assert with_far > 0 and len(calls) >= 2 * with_far, (with_far, len(calls))
+    np.testing.assert_array_equal(shared, alone)
+
+
+def test_far_fields_keep_to_their_budget_and_pickle_empty():
+    import pickle
+
+    from demshade.horizon_model import FarFields
+    from demshade.tiling import Tile
+
+    tile = Tile(0, (0, 10, 0, 10), (0, 20, 0, 20), (0, 10, 0, 10))
+
+    class Model:
+        tan_low, near, passes, curv = 0.1, 8, 1, 0.0
+
+    far = FarFields(8 * 400, [(0, 20, 0, 20)])
+    a, b = far.key(tile, 10.0, Model), far.key(tile, 20.0, Model)
+    far.put(a, np.zeros((20, 20)))
+    far.put(b, np.zeros((20, 20)))  # over the budget: not kept
+    assert far.get(a) is not None and far.get(b) is None and far.used == 3200
+    other = Tile(1, (0, 10, 0, 10), (0, 19, 0, 20), (0, 9, 0, 10))
+    assert far.key(other, 10.0, Model) is None  # a window no other tile reads
+    again = pickle.loads(pickle.dumps(far))
+    assert again.kept == {} and again.budget == far.budget and again.shared == far.shared
+
+
 def test_mean_over_days_is_the_mean_of_the_days():
     z = rough_terrain(20, 24, seed=2, relief=300.0)
     kw = dict(cellsize=(30.0, 30.0), lonlat=(LON, LAT), every="30min", rays=None)
