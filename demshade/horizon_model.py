@@ -30,6 +30,7 @@ from __future__ import annotations
 import contextvars
 import copy
 import math
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -123,14 +124,15 @@ class FarFields:
     sweeps the same window again, toward each low-sun direction (sun hours at 2000^2: 60 %
     of a day). A far field depends only on the read window, the azimuth and the model's
     floor, near field, passes and curvature (the key), so a kept one gives the same bits.
-    Only ``shared`` read windows (those of two tiles or more) are kept. Plain data: pickled
-    (Dask), it arrives empty."""
+    Only ``shared`` read windows (those of two tiles or more) are kept. Pickled (Dask), it
+    arrives empty."""
 
     def __init__(self, budget: float, shared):
         self.budget = float(budget)
         self.shared = frozenset(tuple(r) for r in shared)
         self.kept: dict = {}
         self.used = 0
+        self._lock = threading.Lock()  # tiles run on threads
 
     def key(self, tile: Tile, az: float, model) -> tuple | None:
         read = tuple(tile.read)
@@ -142,10 +144,11 @@ class FarFields:
         return self.kept.get(key)
 
     def put(self, key, far: np.ndarray) -> None:
-        if key in self.kept or self.used + far.nbytes > self.budget:
-            return  # (two tiles racing for one key: the second is dropped, the same bits)
-        self.kept[key] = far
-        self.used += far.nbytes
+        with self._lock:
+            if key in self.kept or self.used + far.nbytes > self.budget:
+                return  # (two tiles racing for one key: the second is dropped, the same bits)
+            self.kept[key] = far
+            self.used += far.nbytes
 
     def __reduce__(self):
         return FarFields, (self.budget, self.shared)
