@@ -5,10 +5,11 @@ An *entry kernel* is a kernel that Python calls (the others are inlined or calle
 kernels). Every such call goes through a :class:`Kernel` here, which runs
 
 * the specialisation for the call's argument types in the kernel's ahead-of-time (AOT)
-  compiled module ``demshade/kernels/_aot_<kernel>*.so``, built by ``python -m
+  compiled module ``demshade/kernels/_aot_<kernel>_<hash>*.so``, built by ``python -m
   demshade.kernels.build`` (``make install`` builds them; it needs a C compiler), when
-  their manifest (``_aot.json``) says it was built from this very kernel source (its
-  module's), for this Python, NumPy and machine; or else
+  their manifest (``_aot.json``) says it was built from the present source of its kernel
+  module and of the kernel modules that one imports (:func:`sources_of`), for this
+  Python, NumPy and CPU, and the module file is the one it names (its SHA-256); or else
 * the Numba JIT kernel of the same name (compiled on its first call, then cached on disk
   by ``cache=True``): the same source, and the oracle the AOT module is tested against,
   bit for bit.
