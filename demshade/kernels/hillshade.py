@@ -99,6 +99,17 @@ def _window(z, i, j, w):
 
 
 @njit(cache=True, nogil=True, inline="always")
+def horn(w, dx, dy):
+    """Horn's gradient over the 3 x 3 window ``w`` (row-major, see the module docstring):
+    ``(x, y)``, ``x`` minus the eastward slope and ``y`` the northward slope (m/m), for
+    ground cell sizes ``dx``, ``dy`` (m). Also the surface normals of
+    :func:`demshade.kernels.sunhours.surface_normals`."""
+    x = ((w[0] + w[3] + w[3] + w[6]) - (w[2] + w[5] + w[5] + w[8])) / (8.0 * dx)
+    y = ((w[0] + w[1] + w[1] + w[2]) - (w[6] + w[7] + w[7] + w[8])) / (8.0 * dy)
+    return x, y
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _angle_diff(a, b):
     two_pi = 2.0 * math.pi
     a = a - two_pi * math.floor(a / two_pi)
@@ -156,8 +167,7 @@ def hillshade(z, dx_row, dy_row, row0, r0, r1, c0, c1, azimuth_deg, altitude_deg
                 out[i - r0, j - c0] = np.nan
                 continue
             if gradient == 0:
-                x = ((w[0] + w[3] + w[3] + w[6]) - (w[2] + w[5] + w[5] + w[8])) / (8.0 * dx)
-                y = ((w[0] + w[1] + w[1] + w[2]) - (w[6] + w[7] + w[7] + w[8])) / (8.0 * dy)
+                x, y = horn(w, dx, dy)
             else:
                 x = (w[3] - w[5]) / (2.0 * dx)
                 y = (w[1] - w[7]) / (2.0 * dy)

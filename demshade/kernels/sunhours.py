@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from . import listen_for_compiles
-from .hillshade import _window
+from .hillshade import _window, horn
 
 listen_for_compiles()
 
@@ -47,6 +47,26 @@ def _blocked(a, d, t, alts, k0, k1):
     while k < k1 and alts[k] < h:
         k += 1
     return k - k0
+
+
+#: :func:`_bracket` of a cell: its rays are counted one by one, all escape, all are blocked.
+MIXED, ESCAPE, BLOCKED = 0, 1, 2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bracket(a, b, low, high):
+    """Whether the horizons interpolated from angle ``a`` to ``b`` (the whole bracket)
+    leave every ray from ``low`` to ``high`` lit (:data:`ESCAPE`), hide them all
+    (:data:`BLOCKED`), or neither (:data:`MIXED`; also where ``a`` or ``b`` is NaN)."""
+    e = a + (b - a)
+    if e == e:  # (a and b are numbers)
+        lo = a if a <= e else e
+        hi = e if a <= e else a
+        if hi <= low:
+            return ESCAPE
+        if lo > high:
+            return BLOCKED
+    return MIXED
 
 
 @njit(cache=True, nogil=True)
@@ -78,18 +98,14 @@ def count_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_
             g1 = group_start[q + 1]
             for j in range(cols):
                 a = ra[j]
-                b = rb[j]
-                d = b - a
-                e = a + d
-                if e == e:  # (a and b are numbers)
-                    lo = a if a <= e else e
-                    hi = e if a <= e else a
-                    if hi <= low:
-                        continue  # every ray of these steps escapes
-                    if lo > high:
-                        for g in range(g0, g1):
-                            blocked[klass[g], j] += alt_start[g + 1] - alt_start[g]
-                        continue
+                d = rb[j] - a
+                state = _bracket(a, rb[j], low, high)
+                if state == ESCAPE:
+                    continue  # every ray of these steps escapes
+                if state == BLOCKED:
+                    for g in range(g0, g1):
+                        blocked[klass[g], j] += alt_start[g + 1] - alt_start[g]
+                    continue
                 for g in range(g0, g1):
                     blocked[klass[g], j] += _blocked(a, d, ts[g], alts, alt_start[g],
                                                      alt_start[g + 1])
@@ -129,16 +145,11 @@ def irradiate_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, 
                 if nz != nz:
                     continue
                 a = ra[j]
-                b = rb[j]
-                d = b - a
-                e = a + d
-                escape = False
-                if e == e:  # (a and b are numbers)
-                    lo = a if a <= e else e
-                    hi = e if a <= e else a
-                    if lo > high:
-                        continue  # every ray of these steps is blocked
-                    escape = hi <= low  # every ray escapes
+                d = rb[j] - a
+                state = _bracket(a, rb[j], low, high)
+                if state == BLOCKED:
+                    continue  # every ray of these steps is blocked
+                escape = state == ESCAPE
                 for g in range(g0, g1):
                     s = step[g]
                     c = nx * sun[s, 0] + ny * sun[s, 1] + nz * sun[s, 2]
@@ -179,8 +190,7 @@ def surface_normals(z, dx_row, dy_row, row0, r0, r1, c0, c1, out):
             for k in range(9):
                 if w[k] != w[k]:
                     w[k] = z0
-            x = ((w[0] + w[3] + w[3] + w[6]) - (w[2] + w[5] + w[5] + w[8])) / (8.0 * dx)
-            y = ((w[0] + w[1] + w[1] + w[2]) - (w[6] + w[7] + w[7] + w[8])) / (8.0 * dy)
+            x, y = horn(w, dx, dy)
             r = math.sqrt(1.0 + (x * x + y * y))
             out[0, i - r0, j - c0] = x / r
             out[1, i - r0, j - c0] = -y / r
