@@ -481,19 +481,26 @@ def test_sweep_lit_covers_the_stray_of_paths_on_geographic_grids(seed):
     assert len(wides) >= 2  # more than the least margin
 
 
-def test_small_runs_of_one_horizon_skip_the_proofs_and_runs_of_many_keep_them(monkeypatch):
-    """Below BOUNDED_MIN_CELLS cells x traces a run takes the plain trace (no proof kernel
-    to compile on a first run); a model of many azimuths, or one derived from such a
-    template (sun hours' per-direction models), keeps the bounded trace. Same answers."""
+@pytest.fixture
+def plain_runs(monkeypatch):
+    """The models that take the plain trace, with the run's own BOUNDED_MIN_CELLS (the
+    suite sets it to 0)."""
     monkeypatch.setattr(horizon_model, "BOUNDED_MIN_CELLS", 1 << 18)
-    calls = []
+    models = []
     real = horizon_model.HorizonModel._plain
 
     def plain(self, *a):
-        calls.append(self.traces)
+        models.append(self)
         return real(self, *a)
 
     monkeypatch.setattr(horizon_model.HorizonModel, "_plain", plain)
+    return models
+
+
+def test_small_runs_of_one_horizon_skip_the_proofs_and_runs_of_many_keep_them(plain_runs):
+    """Below BOUNDED_MIN_CELLS cells x traces a run takes the plain trace (no proof kernel
+    to compile on a first run); a model of many azimuths, or one derived from such a
+    template (sun hours' per-direction models), keeps the bounded trace. Same answers."""
     z = spiky(300, 300, seed=2)  # 90,000 cells
     rows, cols = z.shape
     dx = np.full(rows, 30.0)
@@ -505,15 +512,15 @@ def test_small_runs_of_one_horizon_skip_the_proofs_and_runs_of_many_keep_them(mo
     derived = dataclasses.replace(many, azimuths=(135.0,))
     assert (one.traces, many.traces, derived.traces) == (1, 48, 48)
     a = one.horizon(z, tile, 135.0)
-    assert calls == [1]
+    assert [m.traces for m in plain_runs] == [1]
     b = derived.horizon(z, tile, 135.0)
     c = many.horizon(z, tile, 135.0)
-    assert calls == [1]  # neither took the plain trace
+    assert [m.traces for m in plain_runs] == [1]  # neither took the plain trace
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a, c)
 
 
-def test_runs_of_many_passes_keep_the_proofs_on_small_rasters(monkeypatch, tmp_path):
+def test_runs_of_many_passes_keep_the_proofs_on_small_rasters(plain_runs, tmp_path):
     """An animation's frames are separate passes of one azimuth each, but the run traces
     many horizons: it keeps the bounded trace (RUN_TRACES) where a single shade of the same
     small raster takes the plain one; sun hours' exact path too."""
@@ -522,15 +529,7 @@ def test_runs_of_many_passes_keep_the_proofs_on_small_rasters(monkeypatch, tmp_p
     from demshade import animate
     from demshade.sunhours import sun_hours_file
 
-    monkeypatch.setattr(horizon_model, "BOUNDED_MIN_CELLS", 1 << 18)
-    calls = []
-    real = horizon_model.HorizonModel._plain
-
-    def plain(self, *a):
-        calls.append(self.azimuths)
-        return real(self, *a)
-
-    monkeypatch.setattr(horizon_model.HorizonModel, "_plain", plain)
+    calls = plain_runs
     dem = str(pathlib.Path(__file__).parents[1] / "sample_data" / "jacksboro_srtm3.tif")
     demshade.shade_file(dem, str(tmp_path / "one.tif"))  # 138,000 cells, one horizon
     assert len(calls) > 0
