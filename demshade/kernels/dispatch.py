@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -128,6 +129,7 @@ def fingerprint(module: str, folder: Path = HERE) -> str:
     return h.hexdigest()
 
 
+@functools.cache
 def _cpu() -> str:
     """The CPU's model and instruction-set flags (Linux), else what ``platform`` knows."""
     try:
