@@ -87,6 +87,11 @@ class Options:
     auto_method: bool = False
     #: the quality preset asked for (recorded in every output's provenance)
     quality: str = "default"
+    #: core-sized float64 arrays a tile holds beside its window and one horizon trace's
+    #: work, where a run holds those instead of one horizon per azimuth and one intensity
+    #: per light (sun hours, whose directions are traced one at a time: see
+    #: ``planning.tile_bytes``); 0: one per azimuth and per light
+    held: float = 0
 
     @property
     def sun(self) -> Sun:

@@ -106,6 +106,7 @@ class Plan:
     shadows: ShadowModel | None
     memory_mb: float = 0.0
     seconds: float = 0.0
+    held: float = 0  # Options.held
 
     @property
     def azimuths(self) -> tuple:
@@ -194,7 +195,8 @@ def make_plan(shape, cells: CellSizes, opts: Options, zmax: float, minima) -> Pl
     reach_cells = min(extent, opts.maxsearch, r / cell if math.isfinite(r) else math.inf)
     return _estimated(Plan(opts.method, curv_note, opts.tile_size, opts.workers, inner,
                            opts.near, opts.passes, opts.step, curv, curv_note, reach,
-                           reach_cells, tiles, tuple(shape), light, horizons, shadows))
+                           reach_cells, tiles, tuple(shape), light, horizons, shadows,
+                           held=opts.held))
 
 
 def sweep_tile_size(tile_size: int, tiles, shape) -> int:
@@ -369,9 +371,16 @@ def tile_bytes(plan: Plan, tile) -> float:
     maxima, about ``0.5 kB`` a column), its levels, a mask and the pyramid, about
     ``20.7 R``. Each light past the first adds its float64 intensity and a
     float32 copy of the core (``12 C``; the sky keeps horizons only).
+
+    A plan that ``held`` (sun hours) holds the window, that many float64 arrays of the
+    core, and the work of one horizon trace at a time, the sweep's or the bounded
+    trace's, whichever is the larger (sun hours takes both).
     """
     read = _cells(tile.read)
     core = _cells(tile.core)
+    if plan.held:
+        return 8.0 * read + 8.0 * core * plan.held + \
+            max(8.0 * read * (3 + plan.inner), read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0))
     naz = max(1, len(plan.azimuths))
     b = 8.0 * read + core * (8.0 * naz + 12.0 + 12.0 * (plan.intensities - 1))
     if plan.method == "sweep":

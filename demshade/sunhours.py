@@ -66,7 +66,15 @@ from .engine import checker, checkpoint
 from .errors import InputError, UsageError
 from .horizon_angles import DEFAULT_DIRECTIONS, Ticker, directions_azimuths, report_of, run_file
 from .horizon_model import FarFields
-from .kernels.dispatch import count_sun_rays, irradiate_sun_rays, split_angles, surface_normals
+from .kernels.dispatch import (
+    block_sun_rays,
+    count_sun_rays,
+    irradiate_sun_rays,
+    irradiate_sun_rays_into,
+    lit_hours,
+    split_angles,
+    surface_normals,
+)
 from .options import HORIZON_METHODS, METHODS, human_mb, resolve_options
 from .planning import azimuth_table_bytes, plan_sized, sweep_tile_size
 from .shader import LightSet, ShadowModel
@@ -85,6 +93,14 @@ SUN_DIRECTIONS = DEFAULT_DIRECTIONS
 #: exact trace proves most cells lit at once and is the cheaper (bench/sunhours.py).
 SWEEP_BELOW = 20.0
 SWEEP_PASSES = 1
+#: Count a day's rays with its directions streamed through a few angle arrays
+#: (:meth:`SunHours._streamed`: the tile's memory does not grow with the directions);
+#: ``False`` holds every direction's angles at once (:meth:`SunHours._whole_days`, the
+#: oracle the tests compare it with). The same bits either way.
+STREAM = True
+#: Angle arrays the streamed count starts with (each one core-sized float64): a day's
+#: brackets move through the azimuths in order, so two or three are open at once.
+STREAM_SLOTS = 6
 #: Default Linke turbidity of ``--irradiance``: the mean over temperate lowlands (about 3;
 #: 2 to 3 in mountains, over 4 in large cities and the tropics, less in dry Arctic air:
 #: the climatological values summarised under "turbidity factor" in the meteorology
@@ -424,6 +440,38 @@ def clamps(day: list, n: int) -> dict:
     return {j: (floor[j], ceiling[j]) for j in sorted(floor)}
 
 
+class Tracer:
+    """One pass's traces over one tile (:meth:`SunHours.hours`): each trace key is traced
+    when it is first taken and kept while more takes of it remain (``uses``: one per day
+    and direction that read it), then dropped."""
+
+    def __init__(self, z, tile, traces: dict, pyramid: list, far, uses):
+        self.z, self.tile, self.traces, self.pyramid, self.far = z, tile, traces, pyramid, far
+        self.left = collections.Counter(uses)
+        self.kept: dict = {}
+        r0, r1, c0, c1 = tile.core_in_read
+        self.core_shape = (r1 - r0, c1 - c0)
+
+    def take(self, key) -> np.ndarray:
+        """The horizon tangents of trace ``key`` over the tile's core."""
+        h = self.kept.pop(key, None)
+        if h is None:
+            checkpoint()  # a cancelled run stops between kernel calls
+            model, ceil = self.traces[key]
+            h = model.horizon(self.z, self.tile, model.azimuths[0], ceil, self.pyramid,
+                              self.far)
+        self.left[key] -= 1
+        if self.left[key] > 0:
+            self.kept[key] = h
+        return h
+
+    def skip(self, key) -> None:
+        """One use of ``key`` that needs no trace."""
+        self.left[key] -= 1
+        if self.left[key] <= 0:
+            self.kept.pop(key, None)
+
+
 class SunHours:
     """Per tile: hours of direct sun per day, summed over the steps' shade passes, day by
     day. Interpolated, the days are grouped into passes (:attr:`passes`: all of them,
@@ -465,26 +513,150 @@ class SunHours:
             normals = np.empty((3, r1 - r0, c1 - c0))
             surface_normals(z, *self.slopes, tile.read[0], r0, r1, c0, c1, normals)
         pyramid = []  # shared by every trace of this tile (built by the first that needs it)
+        buffers = []  # the angles' arrays, lent from day to day
         for traces, days in self.passes:
-            for d, shared in self.horizons(z, tile, traces, days, pyramid):
-                steps = self.days[d][1]
-                if shared is not None and steps and \
-                        all(light.groups[0] is not None for light, _ in steps):
-                    acc += self._counted_rows(shared, steps) if normals is None else \
-                        self._irradiated_rows(shared, steps, normals)
+            if not STREAM:
+                self._whole_days(z, tile, traces, days, pyramid, normals, acc)
+                continue
+            tracer = Tracer(z, tile, traces, pyramid, self.far,
+                            [key for d in days for key, *_ in (self.days[d][0] or {}).values()])
+            for d in days:
+                directions, steps = self.days[d]
+                if directions is not None and self.counted(steps):
+                    acc += self._streamed(tracer, directions, steps, normals, buffers)
                     for _ in steps:
                         self.tick()
                     continue
-                for light, horizons in steps:
-                    model = self.model(light, shared if shared is not None else horizons)
-                    if normals is None:
-                        acc += light.lights[0].weight * model.shade_tile(z, tile)  # its lit share
-                    else:
-                        acc += light.lights[0].weight * incidence(normals, light.lights[0].sun) \
-                            * model.shade_tile(z, tile)
-                    self.tick()
+                shared = None
+                if directions is not None:
+                    tangents = {k: tracer.take(key) for k, (key, _, _) in directions.items()}
+                    shared = Interpolated(tangents, self.n,
+                                          {k: f for k, (_, f, _) in directions.items()},
+                                          {k: c for k, (_, _, c) in directions.items()},
+                                          buffers)
+                self._per_step(z, tile, shared, steps, normals, acc)
         acc[np.isnan(z[r0:r1, c0:c1])] = np.nan
         return acc
+
+    @staticmethod
+    def counted(steps: list) -> bool:
+        """Whether a day's steps count rays (one pass over the cells for all of them)."""
+        return bool(steps) and all(light.groups[0] is not None for light, _ in steps)
+
+    def _per_step(self, z, tile, shared, steps, normals, acc) -> None:
+        """Add the steps' lit shares one step at a time (the analytic disc; the exact
+        path, whose steps carry their own horizons, where ``shared`` is None)."""
+        for light, horizons in steps:
+            model = self.model(light, shared if shared is not None else horizons)
+            if normals is None:
+                acc += light.lights[0].weight * model.shade_tile(z, tile)  # its lit share
+            else:
+                acc += light.lights[0].weight * incidence(normals, light.lights[0].sun) \
+                    * model.shade_tile(z, tile)
+            self.tick()
+
+    def _whole_days(self, z, tile, traces, days, pyramid, normals, acc) -> None:
+        """:meth:`hours`' pass with each day's angles all held at once (:data:`STREAM`
+        off: the oracle of the streamed count)."""
+        for d, shared in self.horizons(z, tile, traces, days, pyramid):
+            steps = self.days[d][1]
+            if shared is not None and self.counted(steps):
+                acc += self._counted_rows(shared, steps) if normals is None else \
+                    self._irradiated_rows(shared, steps, normals)
+                for _ in steps:
+                    self.tick()
+                continue
+            self._per_step(z, tile, shared, steps, normals, acc)
+
+    def _streamed(self, tracer, directions: dict, steps: list, normals, buffers) -> np.ndarray:
+        """One day's lit hours (``normals``: its irradiation) over the tile, the day's
+        directions streamed through a few angle arrays.
+
+        The brackets (:func:`ray_brackets`) are counted in their order, as many at a time
+        as their directions' angles fit in the stack's free slots; a direction's angles
+        are made when a bracket first needs them (its trace taken from ``tracer``, which
+        drops it after its last use) and freed after the last bracket that reads them.
+        The blocked rays are whole numbers (:func:`~demshade.kernels.sunhours.block_sun_rays`)
+        and the irradiation adds each cell's terms in the order one pass would
+        (:func:`~demshade.kernels.sunhours.irradiate_sun_rays_into`), so the result is
+        the one-pass count's, bit for bit, with the tile's memory independent of the
+        number of directions (:data:`STREAM_SLOTS` arrays, more only where the brackets
+        jump back and forth in azimuth)."""
+        per_step = normals is not None
+        brackets, classes = ray_brackets(steps, self.n, per_step)
+        weights, class_rays = class_arrays(classes, per_step)
+        shape = normals.shape[1:] if per_step else tracer.core_shape
+        if per_step:
+            total = np.zeros(shape)
+            suns = np.array([sun_vector(steps[s][0].lights[0].sun) for s in class_rays],
+                            dtype=np.float64).reshape(-1, 3)
+        else:
+            total = np.zeros((weights.size, *shape), dtype=np.int64)
+        last = {}
+        for q, (k, kb, _) in enumerate(brackets):
+            last[k] = last[kb] = q
+        if not buffers or buffers[0].shape[1:] != shape:
+            buffers[:] = [np.empty((STREAM_SLOTS, *shape))]
+        stack = buffers[0]
+        work = buffers[1:]  # (the angles' mask)
+        slot: dict = {}
+        free = list(range(stack.shape[0]))[::-1]
+        q = 0
+        while q < len(brackets):
+            e, new = q, []
+            while e < len(brackets):
+                want = [x for x in dict.fromkeys(brackets[e][:2]) if x not in slot and
+                        x not in new]
+                if len(new) + len(want) > len(free):
+                    break
+                new += want
+                e += 1
+            if e == q:  # directions still to be read elsewhere hold the slots: grow
+                grown = np.empty((2 * stack.shape[0], *shape))
+                grown[:stack.shape[0]] = stack
+                free = list(range(stack.shape[0], grown.shape[0]))[::-1] + free
+                buffers[0] = stack = grown
+                continue
+            for x in new:
+                slot[x] = free.pop()
+                key, floor, ceiling = directions[x]
+                Interpolated._angles(tracer.take(key), floor, ceiling, stack[slot[x]], work)
+            args = bracket_arrays(brackets[q:e], slot)
+            if per_step:
+                self._into_bands(irradiate_sun_rays_into, stack,
+                                 (*args, weights, suns, normals), total)
+            else:
+                self._into_bands(block_sun_rays, stack, args, total)
+            for x in [x for x in slot if last[x] < e]:
+                free.append(slot.pop(x))
+            q = e
+        buffers[1:] = work
+        for x, (key, _, _) in directions.items():
+            if x not in last:
+                tracer.skip(key)  # (a direction no ray reads: not traced)
+        if per_step:
+            return total
+        out = np.empty(shape)
+        self._into_bands(lit_hours, total, (weights, class_rays), out)
+        return out
+
+    def _into_bands(self, kernel, first, args: tuple, out) -> None:
+        """``kernel(first, *args, r0, r1, out)`` over the rows of ``out`` (its last two
+        axes: the tile's core), in bands of rows on ``inner`` threads."""
+        rows = out.shape[-2]
+        n = self.inner
+        if n < 2 or rows < 2 * n:
+            kernel(first, *args, 0, rows, out)
+            return
+        cuts = [rows * k // n for k in range(n + 1)]
+        check = checker()  # helper threads do not see the run's context
+
+        def band(a, b):
+            check()
+            kernel(first, *args, a, b, out)
+
+        with ThreadPoolExecutor(n) as pool:
+            list(pool.map(band, cuts[:-1], cuts[1:]))
 
     def horizons(self, z, tile, traces: dict, days: list, pyramid: list, only=None):
         """``(d, Interpolated or None)`` for each day ``d`` of ``days`` in turn (None: the
@@ -612,7 +784,15 @@ def count_arrays(shared: Interpolated, steps: list, per_step: bool = False) -> t
     ``t``, sorted ray altitudes (radians) and weight class (its step's weight per ray, in
     order of first use: the order the lit hours are summed in). ``per_step``: a class
     for each step (the last array then holds each class's step index, not its rays)."""
-    n = shared.n
+    brackets, classes = ray_brackets(steps, shared.n, per_step)
+    return (*bracket_arrays(brackets, shared.slot), *class_arrays(classes, per_step))
+
+
+def ray_brackets(steps: list, n: int, per_step: bool = False) -> tuple:
+    """``(brackets, classes)`` of :func:`count_arrays`: ``brackets`` in order of first use,
+    each ``(k, k_b, groups)``, interpolated from direction ``k`` to ``k_b`` (``k + 1``, or
+    ``k`` itself where every group falls on ``k``), ``groups`` its ``[(t, sorted ray
+    altitudes, class)]``; ``classes`` ``{key: [class, rays, weight per ray, step]}``."""
     brackets: dict = {}  # direction k -> [(t, sorted altitudes, class)]
     classes: dict = {}  # weight per ray (per_step: step) -> [class, rays, weight, step]
     for s, (light, _) in enumerate(steps):
@@ -625,11 +805,17 @@ def count_arrays(shared: Interpolated, steps: list, per_step: bool = False) -> t
                 classes[key] = [len(classes), 0, w, s]
             classes[key][1] += alts.size
             brackets.setdefault(k, []).append((t, alts, classes[key][0]))
+    return ([(k, (k + 1) % n if any(t > 0.0 for t, _, _ in groups) else k, groups)
+             for k, groups in brackets.items()], classes)
+
+
+def bracket_arrays(brackets: list, slot) -> tuple:
+    """The first nine arrays of :func:`count_arrays` for ``brackets`` (of
+    :func:`ray_brackets`), direction ``k``'s angles at ``slot[k]`` of the stack."""
     slot_a, slot_b, lo, hi, start, ts, alt_start, alts, klass = ([] for _ in range(9))
-    for k, groups in brackets.items():
-        slot_a.append(shared.slot[k])
-        slot_b.append(shared.slot[(k + 1) % n] if any(t > 0.0 for t, _, _ in groups)
-                      else shared.slot[k])
+    for k, kb, groups in brackets:
+        slot_a.append(slot[k])
+        slot_b.append(slot[kb])
         rays = [a for _, a, _ in groups if a.size]
         lo.append(min((float(a[0]) for a in rays), default=math.inf))
         hi.append(max((float(a[-1]) for a in rays), default=-math.inf))
@@ -647,9 +833,15 @@ def count_arrays(shared: Interpolated, steps: list, per_step: bool = False) -> t
             np.array(start, dtype=i64), np.array(ts, dtype=np.float64),
             np.array(alt_start, dtype=i64),
             np.concatenate(alts) if alts else np.empty(0, dtype=np.float64),
-            np.array(klass, dtype=i64),
-            np.array([w for _, _, w, _ in classes.values()], dtype=np.float64),
-            np.array([s if per_step else r for _, r, _, s in classes.values()], dtype=i64))
+            np.array(klass, dtype=i64))
+
+
+def class_arrays(classes: dict, per_step: bool = False) -> tuple:
+    """The last two arrays of :func:`count_arrays`: each class's weight per ray, and its
+    rays (``per_step``: its step's index)."""
+    return (np.array([w for _, _, w, _ in classes.values()], dtype=np.float64),
+            np.array([s if per_step else r for _, r, _, s in classes.values()],
+                     dtype=np.int64))
 
 
 def day_groups(uses: list, room: float) -> list:
@@ -726,6 +918,9 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
         toward = (0.0, 90.0, 180.0, 270.0) if exact or not used \
             else tuple(360.0 * k / n for k in used)
         opts = resolve_options(lights=[(a, low) for a in toward], **shading)
+        if not exact:
+            opts = dataclasses.replace(opts, held=held_arrays(len(toward), rays is not None,
+                                                              path.dni is not None))
         plan = plan_sized(shape, cells, opts, stats)
         if sweepable and shading["tile_size"] is None and plan.method == "exact" and any(
                 use_sweep(f) for d in days if d for f, _ in d.values()):
@@ -801,8 +996,13 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
             # the sweep's far fields: half the spare memory keeps them, half more traces
             reads = collections.Counter(tuple(t.read) for t in plan.tiles)
             shared_reads = {r for r, c in reads.items() if c > 1}
-            if shared_reads and any(h.kind == "sweep" for u in uses for h, _, _ in u.values()):
-                far = FarFields(spare / 2, shared_reads)
+            swept = {key for u in uses for key, (h, _, _) in u.items() if h.kind == "sweep"}
+            if shared_reads and swept:
+                # the far fields first (a kept one spares a sweep of the whole window for
+                # each other tile), the rest for more traces at once
+                need = len(swept) * sum(8.0 * (r[1] - r[0]) * (r[3] - r[2])
+                                        for r in shared_reads)
+                far = FarFields(min(need, max(0.0, spare)), shared_reads)
                 spare -= far.budget
             room = spare / (8.0 * core * conc)
             passes = [(shared_traces(uses, group), group)
@@ -812,6 +1012,17 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
         return plan, SunHours(work, n, tick, build_model, plan.inner, passes, slopes, far)
 
     return build
+
+
+def held_arrays(directions: int, counted: bool, irradiance: bool) -> float:
+    """Core-sized float64 arrays one tile of an interpolated run holds (beside its window
+    and one trace's work: :func:`demshade.planning.tile_bytes`): counted rays stream the
+    directions (:data:`STREAM_SLOTS` angle arrays, the counts, the day's hours, their sum,
+    the trace taken, the float32 result and a mask; the irradiance's normals); the
+    analytic disc holds every direction's tangents and angles, and a step's lit share."""
+    if counted and STREAM:
+        return STREAM_SLOTS + 5.0 + (3.0 if irradiance else 0.0)
+    return 2.0 * directions + 5.0 + (3.0 if irradiance else 0.0)
 
 
 def _what(path, exact, n, plan, compute, shading, zscale):

@@ -478,12 +478,15 @@ def test_ray_count_kernel_on_steps_exactly_on_a_direction_and_equal_floors():
     assert len(np.unique(want)) > 5
 
 
-def test_ray_count_kernel_equals_the_oracle_on_real_horizons(tmp_path):
+def test_ray_count_kernel_equals_the_oracle_on_real_horizons(tmp_path, monkeypatch):
     """The horizons sun hours traces on a real DEM (the bounded trace's floors and
     ceilings, the sweep's directions): the kernel's counts are the oracle's, and a whole
-    sun-hours run through the oracle is the same file, bit for bit."""
+    sun-hours run through the oracle is the same file, bit for bit (each day's angles held
+    at once, as the oracle takes them; the streamed count is the same bits:
+    test_streamed_counts_are_the_whole_days_bits)."""
     from demshade import sunhours as sh
 
+    monkeypatch.setattr(sh, "STREAM", False)
     dem = str(SAMPLE / "jacksboro_srtm3.tif")
     seen = []
     orig = sh.SunHours._counted_rows
@@ -772,3 +775,127 @@ def test_a_lower_floor_then_max_is_the_trace_at_the_floor(method, rowwise):
                 assert np.all(got[~under] > c)
                 checked += 1
     assert checked >= 16
+
+
+def chunked_counts(shared, steps, cuts, irradiance=None):
+    """The streamed kernels over one day's brackets cut at ``cuts``: counts added up chunk
+    by chunk, then turned into hours (or the irradiation added chunk by chunk)."""
+    from demshade.kernels.dispatch import block_sun_rays, irradiate_sun_rays_into, lit_hours
+    from demshade.sunhours import bracket_arrays, class_arrays, ray_brackets, sun_vector
+
+    per_step = irradiance is not None
+    brackets, classes = ray_brackets(steps, shared.n, per_step)
+    weights, rays = class_arrays(classes, per_step)
+    rows, cols = shared.stack.shape[1:]
+    edges = [0, *cuts, len(brackets)]
+    if per_step:
+        total = np.zeros((rows, cols))
+        suns = np.array([sun_vector(steps[s][0].lights[0].sun) for s in rays]).reshape(-1, 3)
+    else:
+        total = np.zeros((weights.size, rows, cols), dtype=np.int64)
+    for a, b in zip(edges[:-1], edges[1:]):
+        args = bracket_arrays(brackets[a:b], shared.slot)
+        if per_step:
+            irradiate_sun_rays_into(shared.stack, *args, weights, suns, irradiance, 0, rows,
+                                    total)
+        else:
+            block_sun_rays(shared.stack, *args, 0, rows, total)
+    if per_step:
+        return total
+    out = np.empty((rows, cols))
+    lit_hours(total, weights, rays, 0, rows, out)
+    return out
+
+
+@pytest.mark.parametrize("date, lat, weights", [("2026-06-21", 46.0, 1),
+                                                ("2026-12-21", -46.6, 3),
+                                                ("2026-06-21", 78.0, 2)])
+def test_streamed_kernels_are_the_one_pass_kernels_bit_for_bit(date, lat, weights):
+    """block_sun_rays + lit_hours over a day's brackets in chunks give count_sun_rays'
+    hours, and irradiate_sun_rays_into in chunks irradiate_sun_rays' irradiation, bit for
+    bit, wherever the chunks are cut (random horizons: at the floor, dark, mixed, NaN)."""
+    from demshade.kernels.dispatch import irradiate_sun_rays
+    from demshade.sunhours import irradiance_arrays, ray_brackets
+
+    steps, n = day_steps(date, lat=lat, weights=weights)
+    shared = shared_of(random_tangents(steps, n, (23, 31), seed=3), n)
+    want = shared.stack.shape[1:]
+    one = np.empty(want)
+    from demshade.kernels.dispatch import count_sun_rays
+    from demshade.sunhours import count_arrays
+
+    count_sun_rays(shared.stack, *count_arrays(shared, steps), 0, want[0], one)
+    nb = len(ray_brackets(steps, n)[0])
+    assert nb > 4
+    rng = np.random.default_rng(1)
+    normals = rng.normal(size=(3, *want))
+    normals /= np.sqrt((normals ** 2).sum(axis=0))
+    normals[2] = np.abs(normals[2])
+    normals[:, 3, 4] = np.nan
+    irr = np.empty(want)
+    irradiate_sun_rays(shared.stack, *irradiance_arrays(shared, steps, normals), 0, want[0],
+                       irr)
+    for cuts in ([], [1], [nb // 2], list(range(1, nb)), [2, 3, nb - 1]):
+        assert_bits(chunked_counts(shared, steps, cuts), one)
+        assert_bits(chunked_counts(shared, steps, cuts, normals), irr)
+
+
+@pytest.mark.parametrize("slots", [2, 6])
+@pytest.mark.parametrize("dates, place, irradiance", [
+    (("2026-12-21", None), (-73.5, -46.6), False),
+    (("2026-03-17", "2026-03-20"), (-73.5, -46.6), True),
+    (("2026-06-21", None), (15.6, 78.2), False),  # polar day: the brackets go round
+])
+def test_streamed_counts_are_the_whole_days_bits(monkeypatch, slots, dates, place, irradiance):
+    """Sun hours (and the irradiation) with each day's directions streamed through a few
+    angle arrays are the hours with every direction's angles held at once, bit for bit,
+    tiled and threaded; two slots force chunks of one bracket, and the polar day (whose
+    first direction is read again by its last bracket) forces the stack to grow."""
+    from demshade import sunhours as sh
+
+    zm = rugged_with_holes()
+    path = SunPath.over(*place, dates_of(*dates), "30min", linke_turbidity=3.0
+                        if irradiance else None)
+    grown, streamed = [], []
+    real = sh.SunHours._streamed
+
+    def spy(self, tracer, directions, steps, normals, buffers):
+        out = real(self, tracer, directions, steps, normals, buffers)
+        streamed.append(1)
+        grown.append(buffers[0].shape[0] > slots)
+        return out
+
+    monkeypatch.setattr(sh.SunHours, "_streamed", spy)
+    monkeypatch.setattr(sh, "STREAM_SLOTS", slots)
+    got, compute = run_builder(zm, path, tile_size=48, workers=2)
+    assert streamed and len(compute.passes[0][1]) == len(dates_of(*dates))
+    if place[1] > 70 and slots == 2:
+        assert any(grown)
+    monkeypatch.setattr(sh, "STREAM", False)
+    want, _ = run_builder(zm, path, tile_size=48, workers=2)
+    assert_bits(got, want)
+
+
+def test_sun_hours_memory_does_not_grow_with_the_directions():
+    """The streamed count holds a few angle arrays whatever the number of directions: the
+    plan's estimate of a tile is the same for 48 and 96 directions (the analytic disc, which holds
+    every direction's horizons, grows with them); only the per-azimuth geometry over the
+    rows does."""
+    from demshade.dataarray import Stats
+    from demshade.planning import cellsizes_from_arg, tile_bytes
+    from demshade.sunhours import _builder, shading_options
+
+    zm = rugged_with_holes()
+    path = SunPath.over(*RUGGED_PLACE, dates_of("2026-12-21"), "10min")
+    mb = {}
+    for rays in (10, None):
+        for n in (48, 96):
+            shading = shading_options(sun_diameter=0.533, rays=rays, maxsearch=None,
+                                      quality="default", method=None, zscale=1.0,
+                                      curvature=None, tile_size=64, workers=1,
+                                      memory_limit=None, directions=n)
+            plan, _ = _builder(path, shading, False, n, None)(
+                zm.shape, cellsizes_from_arg((30.0, 30.0), zm.shape[0]), Stats(zm))
+            mb[rays, n] = max(tile_bytes(plan, t) for t in plan.tiles)
+    assert mb[10, 48] == mb[10, 96]
+    assert mb[None, 96] > mb[None, 48] > mb[10, 48]

@@ -194,9 +194,10 @@ curvature_opt = click.option("--curvature/--no-curvature", default=None,
                              help="Force Earth curvature and refraction (k = 0.13) on or off. "
                                   "Default: on when the bulge at the longest possible shadow "
                                   "would change the result.")
-tile_size_opt = click.option("--tile-size", type=click.IntRange(16), default=512,
-                             show_default=True, help="Tile edge, cells (each tile is padded by "
-                                                     "the halo its shadows need).")
+tile_size_opt = click.option("--tile-size", type=click.IntRange(16), default=None,
+                             help="Tile edge, cells (each tile is padded by the halo its "
+                                  "shadows need). Default: 512; sun hours enlarge their tiles "
+                                  "toward twice a low sun's halo, memory allowing.")
 quicklook_opt = click.option("--quicklook", type=click.Path(), default=None,
                              help="Also write a grey preview image (.png, .jpg, .webp; at most "
                                   "2048 px).")

@@ -333,6 +333,9 @@ sky_accumulate = Kernel("sky", "sky_accumulate")
 count_sun_rays = Kernel("sunhours", "count_sun_rays")
 split_angles = Kernel("sunhours", "split_angles")
 irradiate_sun_rays = Kernel("sunhours", "irradiate_sun_rays")
+block_sun_rays = Kernel("sunhours", "block_sun_rays")
+lit_hours = Kernel("sunhours", "lit_hours")
+irradiate_sun_rays_into = Kernel("sunhours", "irradiate_sun_rays_into")
 surface_normals = Kernel("sunhours", "surface_normals")
 
 #: Every entry kernel, by ``module.name``.
@@ -340,4 +343,4 @@ ENTRY = {k.qualname: k for k in (
     max_pyramid, exact_horizon, exact_horizon_uniform, first_patch_under, march_horizon,
     raymarch_shade, sweep_horizon, sweep_lit_levels, sweep_dark, count_lit_rays,
     disc_lit_fraction, local_rays, hillshade, sky_accumulate, count_sun_rays, split_angles,
-    irradiate_sun_rays, surface_normals)}
+    irradiate_sun_rays, surface_normals, block_sun_rays, lit_hours, irradiate_sun_rays_into)}

@@ -69,6 +69,47 @@ def _bracket(a, b, low, high):
     return MIXED
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _count_row(angles, i, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start, alts,
+               klass, blocked):
+    """Add row ``i``'s blocked rays, per weight class, into ``blocked`` ``(classes,
+    cols)`` (:func:`count_sun_rays`' arguments)."""
+    nq = slot_a.size
+    cols = angles.shape[2]
+    for q in range(nq):
+        ra = angles[slot_a[q], i]
+        rb = angles[slot_b[q], i]
+        low = ray_lo[q]
+        high = ray_hi[q]
+        g0 = group_start[q]
+        g1 = group_start[q + 1]
+        for j in range(cols):
+            a = ra[j]
+            d = rb[j] - a
+            state = _bracket(a, rb[j], low, high)
+            if state == ESCAPE:
+                continue  # every ray of these steps escapes
+            if state == BLOCKED:
+                for g in range(g0, g1):
+                    blocked[klass[g], j] += alt_start[g + 1] - alt_start[g]
+                continue
+            for g in range(g0, g1):
+                blocked[klass[g], j] += _blocked(a, d, ts[g], alts, alt_start[g],
+                                                 alt_start[g + 1])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _lit_row(blocked, weights, class_rays, out, i):
+    """``out[i] = sum over classes c (in order) of weights[c] * (class_rays[c] -
+    blocked[c])`` (``blocked`` one row's, ``(classes, cols)``)."""
+    nc = weights.size
+    for j in range(out.shape[1]):
+        acc = 0.0
+        for c in range(nc):
+            acc += weights[c] * float(class_rays[c] - blocked[c, j])
+        out[i, j] = acc
+
+
 @njit(cache=True, nogil=True)
 def count_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start, alts,
                    klass, weights, class_rays, r0, r1, out):
@@ -83,37 +124,73 @@ def count_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_
     weights[c] * (class_rays[c] - rays blocked in c)``. A NaN ``h`` blocks every ray
     (``searchsorted`` puts NaN after every value).
     """
-    nq = slot_a.size
-    nc = weights.size
     cols = angles.shape[2]
-    blocked = np.zeros((nc, cols), dtype=np.int64)  # one row's, per class
+    blocked = np.zeros((weights.size, cols), dtype=np.int64)  # one row's, per class
     for i in range(r0, r1):
         blocked[:] = 0
-        for q in range(nq):
-            ra = angles[slot_a[q], i]
-            rb = angles[slot_b[q], i]
-            low = ray_lo[q]
-            high = ray_hi[q]
-            g0 = group_start[q]
-            g1 = group_start[q + 1]
-            for j in range(cols):
-                a = ra[j]
-                d = rb[j] - a
-                state = _bracket(a, rb[j], low, high)
-                if state == ESCAPE:
-                    continue  # every ray of these steps escapes
-                if state == BLOCKED:
-                    for g in range(g0, g1):
-                        blocked[klass[g], j] += alt_start[g + 1] - alt_start[g]
-                    continue
-                for g in range(g0, g1):
-                    blocked[klass[g], j] += _blocked(a, d, ts[g], alts, alt_start[g],
-                                                     alt_start[g + 1])
+        _count_row(angles, i, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start,
+                   alts, klass, blocked)
+        _lit_row(blocked, weights, class_rays, out, i)
+
+
+@njit(cache=True, nogil=True)
+def block_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start, alts,
+                   klass, r0, r1, blocked):
+    """:func:`count_sun_rays`' counts of blocked rays for rows ``r0:r1``, added into
+    ``blocked`` ``(classes, rows, cols)`` (int64) instead of turned into hours: the
+    brackets of a day can be counted a few at a time (their directions' angles held only
+    while they are counted), and :func:`lit_hours` then gives :func:`count_sun_rays`'
+    hours, bit for bit (the counts are whole numbers)."""
+    for i in range(r0, r1):
+        _count_row(angles, i, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start,
+                   alts, klass, blocked[:, i])
+
+
+@njit(cache=True, nogil=True)
+def lit_hours(blocked, weights, class_rays, r0, r1, out):
+    """Rows ``r0:r1`` of :func:`count_sun_rays`' hours from :func:`block_sun_rays`' counts
+    ``blocked`` ``(classes, rows, cols)``."""
+    for i in range(r0, r1):
+        _lit_row(blocked[:, i], weights, class_rays, out, i)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _irradiate_row(angles, i, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start,
+                   alts, step, weights, sun, normals, acc):
+    """Add row ``i``'s irradiation into ``acc`` (``cols``; :func:`irradiate_sun_rays`'
+    arguments)."""
+    nq = slot_a.size
+    cols = angles.shape[2]
+    for q in range(nq):
+        ra = angles[slot_a[q], i]
+        rb = angles[slot_b[q], i]
+        low = ray_lo[q]
+        high = ray_hi[q]
+        g0 = group_start[q]
+        g1 = group_start[q + 1]
         for j in range(cols):
-            acc = 0.0
-            for c in range(nc):
-                acc += weights[c] * float(class_rays[c] - blocked[c, j])
-            out[i, j] = acc
+            nx = normals[0, i, j]
+            ny = normals[1, i, j]
+            nz = normals[2, i, j]
+            if nz != nz:
+                continue
+            a = ra[j]
+            d = rb[j] - a
+            state = _bracket(a, rb[j], low, high)
+            if state == BLOCKED:
+                continue  # every ray of these steps is blocked
+            escape = state == ESCAPE
+            for g in range(g0, g1):
+                s = step[g]
+                c = nx * sun[s, 0] + ny * sun[s, 1] + nz * sun[s, 2]
+                if c <= 0.0:
+                    continue
+                k0 = alt_start[g]
+                k1 = alt_start[g + 1]
+                lit = k1 - k0
+                if not escape:
+                    lit -= _blocked(a, d, ts[g], alts, k0, k1)
+                acc[j] += weights[s] * c * float(lit)
 
 
 @njit(cache=True, nogil=True)
@@ -126,43 +203,26 @@ def irradiate_sun_rays(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, 
     north, up: the disc's centre), ``normals`` ``(3, rows, cols)`` the cells' unit surface
     normals in the same axes (NaN: nodata, which gets 0 here). The other arguments as
     :func:`count_sun_rays`' (``step`` in place of ``klass``)."""
-    nq = slot_a.size
     cols = angles.shape[2]
     acc = np.zeros(cols)
     for i in range(r0, r1):
         acc[:] = 0.0
-        for q in range(nq):
-            ra = angles[slot_a[q], i]
-            rb = angles[slot_b[q], i]
-            low = ray_lo[q]
-            high = ray_hi[q]
-            g0 = group_start[q]
-            g1 = group_start[q + 1]
-            for j in range(cols):
-                nx = normals[0, i, j]
-                ny = normals[1, i, j]
-                nz = normals[2, i, j]
-                if nz != nz:
-                    continue
-                a = ra[j]
-                d = rb[j] - a
-                state = _bracket(a, rb[j], low, high)
-                if state == BLOCKED:
-                    continue  # every ray of these steps is blocked
-                escape = state == ESCAPE
-                for g in range(g0, g1):
-                    s = step[g]
-                    c = nx * sun[s, 0] + ny * sun[s, 1] + nz * sun[s, 2]
-                    if c <= 0.0:
-                        continue
-                    k0 = alt_start[g]
-                    k1 = alt_start[g + 1]
-                    lit = k1 - k0
-                    if not escape:
-                        lit -= _blocked(a, d, ts[g], alts, k0, k1)
-                    acc[j] += weights[s] * c * float(lit)
+        _irradiate_row(angles, i, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start,
+                       alts, step, weights, sun, normals, acc)
         for j in range(cols):
             out[i, j] = acc[j]
+
+
+@njit(cache=True, nogil=True)
+def irradiate_sun_rays_into(angles, slot_a, slot_b, ray_lo, ray_hi, group_start, ts,
+                            alt_start, alts, step, weights, sun, normals, r0, r1, acc):
+    """:func:`irradiate_sun_rays` for rows ``r0:r1``, added into ``acc`` ``(rows, cols)``
+    (zeros at first) instead of written: the brackets of a day can be counted a few at a
+    time, in order, and the sums are :func:`irradiate_sun_rays`', bit for bit (each cell
+    adds the same terms in the same order)."""
+    for i in range(r0, r1):
+        _irradiate_row(angles, i, slot_a, slot_b, ray_lo, ray_hi, group_start, ts, alt_start,
+                       alts, step, weights, sun, normals, acc[i])
 
 
 @njit(cache=True, nogil=True)
