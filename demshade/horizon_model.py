@@ -322,15 +322,31 @@ class HorizonModel:
             # outside the sweep's range: the exact trace (the plain one on such grids)
             self._exact(z, band, self.maxsearch, tile, out, ceil, pyramid)
             return None
-        # near field: exact over the first ``near`` rows (columns) toward the sun
-        v = np.abs(vc if g.transpose else vr)
-        self._exact(z, band, self.near / max(float(v.min()), 1e-12), tile, out, ceil)
         # the far field covers the whole read window: another tile of the run with the same
         # read window (a low sun's halo over the whole raster) may have swept it already
         key = far.key(tile, az, self) if far is not None else None
-        kept = far.get(key) if key is not None else None
-        if kept is not None:
-            return np.maximum(out, kept[r0:r1, c0:c1])
+        full = far.get(key) if key is not None else None
+        if full is None:
+            full = self._far_field(z, tile, az, g)
+            if key is not None:
+                far.put(key, full)
+        # near field: exact over the first ``near`` rows (columns) toward the sun, from the
+        # far field's horizon (a trace keeps the largest value it meets, so starting there
+        # gives the maximum of the two; it skips patches under that line), and only where
+        # the far field leaves the horizon at or under the ceiling (over it, every light is
+        # hidden whatever the near field holds); NaN cells stay NaN
+        out[...] = full[r0:r1, c0:c1]
+        need = out <= ceil
+        if need.any():
+            v = np.abs(vc if g.transpose else vr)
+            self._exact(z, band, self.near / max(float(v.min()), 1e-12), tile, out, ceil,
+                        None, need)
+        return None
+
+    def _far_field(self, z, tile, az, g) -> np.ndarray:
+        """The sweep's far field over the tile's whole read window (raster order): the
+        horizon from every line sample ``near`` rows (columns) or more away."""
+        rr = slice(tile.read[0], tile.read[1])
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
         zo = np.ascontiguousarray(g.orient(z))
@@ -359,10 +375,7 @@ class HorizonModel:
         finally:
             if pool is not None:
                 pool.shutdown()
-        full = g.unorient(best)
-        if key is not None:
-            far.put(key, full)
-        return np.maximum(out, full[r0:r1, c0:c1])
+        return g.unorient(best)
 
     def _bounded(self, z, tile, az, band, out, ceil, pyramid, far=None):
         """The exact horizon, traced only where the answer is not already certain.

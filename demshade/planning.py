@@ -373,14 +373,15 @@ def tile_bytes(plan: Plan, tile) -> float:
     float32 copy of the core (``12 C``; the sky keeps horizons only).
 
     A plan that ``held`` (sun hours) holds the window, that many float64 arrays of the
-    core, and the work of one horizon trace at a time, the sweep's or the bounded
-    trace's, whichever is the larger (sun hours takes both).
+    core, and ``inner`` horizon traces at once (each on one thread: the sweep's work,
+    ``32 R``, or the bounded trace's, whichever is the larger, as sun hours takes both,
+    and its float64 result).
     """
     read = _cells(tile.read)
     core = _cells(tile.core)
     if plan.held:
-        return 8.0 * read + 8.0 * core * plan.held + \
-            max(8.0 * read * (3 + plan.inner), read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0))
+        trace = max(8.0 * read * 4, read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0)) + 8.0 * core
+        return 8.0 * read + 8.0 * core * plan.held + trace * max(1, plan.inner)
     naz = max(1, len(plan.azimuths))
     b = 8.0 * read + core * (8.0 * naz + 12.0 + 12.0 * (plan.intensities - 1))
     if plan.method == "sweep":

@@ -53,6 +53,7 @@ the same pass (:func:`demshade.kernels.sunhours.irradiate_sun_rays`).
 from __future__ import annotations
 
 import collections
+import contextvars
 import dataclasses
 import datetime as dt
 import math
@@ -443,23 +444,59 @@ def clamps(day: list, n: int) -> dict:
 class Tracer:
     """One pass's traces over one tile (:meth:`SunHours.hours`): each trace key is traced
     when it is first taken and kept while more takes of it remain (``uses``: one per day
-    and direction that read it), then dropped."""
+    and direction that read it), then dropped.
 
-    def __init__(self, z, tile, traces: dict, pyramid: list, far, uses):
+    With ``threads > 1`` (a tile that has the run's workers to itself), :meth:`ahead`
+    names the keys a day will take, in order: they are traced that many at a time, each
+    on one thread (``HorizonModel.with_inner(1)``), so the serial parts of one trace (its
+    proofs, copies and arctangents) overlap another's kernels. A trace's answer does not
+    depend on its threads: the same bits."""
+
+    def __init__(self, z, tile, traces: dict, pyramid: list, far, uses, threads: int = 1):
         self.z, self.tile, self.traces, self.pyramid, self.far = z, tile, traces, pyramid, far
         self.left = collections.Counter(uses)
         self.kept: dict = {}
         r0, r1, c0, c1 = tile.core_in_read
         self.core_shape = (r1 - r0, c1 - c0)
+        self.threads = max(1, int(threads))
+        self._order: list = []
+        self._running: dict = {}
+        self._pool = None
+
+    def _trace(self, key, threads=None) -> np.ndarray:
+        model, ceil = self.traces[key]
+        if threads is not None:
+            model = model.with_inner(threads)
+        return model.horizon(self.z, self.tile, model.azimuths[0], ceil, self.pyramid, self.far)
+
+    def ahead(self, keys) -> None:
+        """The keys about to be taken, in order (traced ahead, ``threads`` at a time)."""
+        if self.threads < 2:
+            return
+        self._order = [k for k in dict.fromkeys(keys) if k not in self.kept]
+        self._fill()
+
+    def _fill(self) -> None:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="demshade_trace")
+        while self._order and len(self._running) < self.threads:
+            key = self._order.pop(0)
+            if key in self._running or key in self.kept:
+                continue
+            ctx = contextvars.copy_context()  # (the run's cancel scope reaches the thread)
+            self._running[key] = self._pool.submit(ctx.run, self._trace, key, 1)
 
     def take(self, key) -> np.ndarray:
         """The horizon tangents of trace ``key`` over the tile's core."""
         h = self.kept.pop(key, None)
         if h is None:
             checkpoint()  # a cancelled run stops between kernel calls
-            model, ceil = self.traces[key]
-            h = model.horizon(self.z, self.tile, model.azimuths[0], ceil, self.pyramid,
-                              self.far)
+            job = self._running.pop(key, None)
+            if job is None:
+                h = self._trace(key)
+            else:
+                h = job.result()
+                self._fill()
         self.left[key] -= 1
         if self.left[key] > 0:
             self.kept[key] = h
@@ -470,6 +507,16 @@ class Tracer:
         self.left[key] -= 1
         if self.left[key] <= 0:
             self.kept.pop(key, None)
+
+    def close(self) -> None:
+        """Wait for traces still running (a cancelled or failed day) and stop the threads."""
+        self._order = []
+        if self._pool is not None:
+            for job in self._running.values():
+                job.cancel()
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        self._running = {}
 
 
 class SunHours:
@@ -519,24 +566,32 @@ class SunHours:
                 self._whole_days(z, tile, traces, days, pyramid, normals, acc)
                 continue
             tracer = Tracer(z, tile, traces, pyramid, self.far,
-                            [key for d in days for key, *_ in (self.days[d][0] or {}).values()])
-            for d in days:
-                directions, steps = self.days[d]
-                if directions is not None and self.counted(steps):
-                    acc += self._streamed(tracer, directions, steps, normals, buffers)
-                    for _ in steps:
-                        self.tick()
-                    continue
-                shared = None
-                if directions is not None:
-                    tangents = {k: tracer.take(key) for k, (key, _, _) in directions.items()}
-                    shared = Interpolated(tangents, self.n,
-                                          {k: f for k, (_, f, _) in directions.items()},
-                                          {k: c for k, (_, _, c) in directions.items()},
-                                          buffers)
-                self._per_step(z, tile, shared, steps, normals, acc)
+                            [key for d in days for key, *_ in (self.days[d][0] or {}).values()],
+                            self.inner)
+            try:
+                self._pass(z, tile, tracer, days, normals, acc, buffers)
+            finally:
+                tracer.close()
         acc[np.isnan(z[r0:r1, c0:c1])] = np.nan
         return acc
+
+    def _pass(self, z, tile, tracer, days, normals, acc, buffers) -> None:
+        """:meth:`hours` over one pass of days, their traces taken from ``tracer``."""
+        for d in days:
+            directions, steps = self.days[d]
+            if directions is not None and self.counted(steps):
+                acc += self._streamed(tracer, directions, steps, normals, buffers)
+                for _ in steps:
+                    self.tick()
+                continue
+            shared = None
+            if directions is not None:
+                tangents = {k: tracer.take(key) for k, (key, _, _) in directions.items()}
+                shared = Interpolated(tangents, self.n,
+                                      {k: f for k, (_, f, _) in directions.items()},
+                                      {k: c for k, (_, _, c) in directions.items()},
+                                      buffers)
+            self._per_step(z, tile, shared, steps, normals, acc)
 
     @staticmethod
     def counted(steps: list) -> bool:
@@ -595,6 +650,7 @@ class SunHours:
         last = {}
         for q, (k, kb, _) in enumerate(brackets):
             last[k] = last[kb] = q
+        tracer.ahead(directions[x][0] for k, kb, _ in brackets for x in (k, kb))
         if not buffers or buffers[0].shape[1:] != shape:
             buffers[:] = [np.empty((STREAM_SLOTS, *shape))]
         stack = buffers[0]
@@ -1018,10 +1074,11 @@ def held_arrays(directions: int, counted: bool, irradiance: bool) -> float:
     """Core-sized float64 arrays one tile of an interpolated run holds (beside its window
     and one trace's work: :func:`demshade.planning.tile_bytes`): counted rays stream the
     directions (:data:`STREAM_SLOTS` angle arrays, the counts, the day's hours, their sum,
-    the trace taken, the float32 result and a mask; the irradiance's normals); the
-    analytic disc holds every direction's tangents and angles, and a step's lit share."""
+    the float32 result and a mask; the irradiance's normals; the traces in flight are
+    counted by the plan); the analytic disc holds every direction's tangents and angles,
+    and a step's lit share."""
     if counted and STREAM:
-        return STREAM_SLOTS + 5.0 + (3.0 if irradiance else 0.0)
+        return STREAM_SLOTS + 4.0 + (3.0 if irradiance else 0.0)
     return 2.0 * directions + 5.0 + (3.0 if irradiance else 0.0)
 
 

@@ -899,3 +899,32 @@ def test_sun_hours_memory_does_not_grow_with_the_directions():
             mb[rays, n] = max(tile_bytes(plan, t) for t in plan.tiles)
     assert mb[10, 48] == mb[10, 96]
     assert mb[None, 96] > mb[None, 48] > mb[10, 48]
+
+
+def test_traces_ahead_on_the_tiles_threads_are_the_same_bits(monkeypatch, spy_traces):
+    """A tile with the run's two workers to itself traces the day's directions two at a
+    time, each on one thread, ahead of the counts: the same bits as one thread, every
+    direction traced once."""
+    import threading
+
+    from demshade.horizon_model import HorizonModel
+
+    zm = rugged_with_holes()
+    path = SunPath.over(*RUGGED_PLACE, dates_of("2026-12-20", "2026-12-21"), "20min")
+    want, _ = run_builder(zm, path, workers=1)
+    alone = sorted((az, kind) for _, az, kind, _ in spy_traces)
+    spy_traces.clear()
+    where = []
+    horizon = HorizonModel.horizon
+
+    def spy(self, *a, **k):
+        where.append((threading.current_thread().name, self.inner))
+        return horizon(self, *a, **k)
+
+    monkeypatch.setattr(HorizonModel, "horizon", spy)
+    got, compute = run_builder(zm, path, workers=2)
+    assert compute.inner == 2
+    assert sorted((az, kind) for _, az, kind, _ in spy_traces) == alone
+    assert where and all(name.startswith("demshade_trace") and inner == 1
+                         for name, inner in where)
+    assert_bits(got, want)
