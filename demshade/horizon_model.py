@@ -117,8 +117,9 @@ def _wide(W: float) -> int:
 
 
 class FarFields:
-    """The sweep's far fields (its horizon over a tile's whole read window) kept for the
-    other tiles of one run that read the same window, within ``budget`` bytes.
+    """The sweep's far fields (its horizon over a tile's whole read window, oriented as
+    the sweep runs) kept for the other tiles of one run that read the same window, within
+    ``budget`` bytes.
 
     With a low sun the halo of every tile can reach over the whole raster: each tile then
     sweeps the same window again, toward each low-sun direction (sun hours at 2000^2: 60 %
@@ -327,7 +328,7 @@ class HorizonModel:
         key = far.key(tile, az, self) if far is not None else None
         full = far.get(key) if key is not None else None
         if full is None:
-            full = self._far_field(z, tile, az, g)
+            full = self._far_field(z, tile, g)
             if key is not None:
                 far.put(key, full)
         # near field: exact over the first ``near`` rows (columns) toward the sun, from the
@@ -335,7 +336,8 @@ class HorizonModel:
         # gives the maximum of the two; it skips patches under that line), and only where
         # the far field leaves the horizon at or under the ceiling (over it, every light is
         # hidden whatever the near field holds); NaN cells stay NaN
-        out[...] = full[r0:r1, c0:c1]
+        ra, rb, ca, cb = _oriented_core(g, tile, full.shape)
+        out[...] = g.unorient(full[ra:rb, ca:cb])
         need = out <= ceil
         if need.any():
             v = np.abs(vc if g.transpose else vr)
@@ -343,9 +345,10 @@ class HorizonModel:
                         None, need)
         return None
 
-    def _far_field(self, z, tile, az, g) -> np.ndarray:
-        """The sweep's far field over the tile's whole read window (raster order): the
-        horizon from every line sample ``near`` rows (columns) or more away."""
+    def _far_field(self, z, tile, g) -> np.ndarray:
+        """The sweep's far field over the tile's whole read window, in the sweep's
+        orientation (:meth:`~demshade.paths.SweepGeometry.orient`): the horizon from every
+        line sample ``near`` rows (columns) or more away."""
         rr = slice(tile.read[0], tile.read[1])
         orr = g.oriented_rows(slice(tile.read[0], tile.read[1]),
                               slice(tile.read[2], tile.read[3]), (self.dx_row.size, self.ncols))
@@ -375,7 +378,7 @@ class HorizonModel:
         finally:
             if pool is not None:
                 pool.shutdown()
-        return g.unorient(best)
+        return best
 
     def _bounded(self, z, tile, az, band, out, ceil, pyramid, far=None):
         """The exact horizon, traced only where the answer is not already certain.

@@ -284,12 +284,31 @@ def plan_sized(shape, cells: CellSizes, opts: Options,
                 f"; {names[other]} chosen: cheaper than the {names[first]} for this reach "
                 f"(about {other_s:.2g} s against {mine_s:.2g} s)"))
     size = plan.tile_size
+
+    def fewer_workers(plan: Plan) -> Plan:
+        while plan.memory_mb > opts.memory_mb and plan.workers > 1:
+            plan = plan.with_workers(plan.workers - 1)
+            plan = dataclasses.replace(plan, note=plan.note + (
+                f"; {plan.workers} workers to stay within --memory-limit "
+                f"{opts.memory_mb:g} MB"))
+        return plan
+
+    def whole_reads(plan: Plan) -> bool:
+        # every tile reads the whole raster (a low sun's halo): smaller tiles would only
+        # read it more often, so fewer workers come first at each tile size
+        return plan.memory_mb > opts.memory_mb and all(
+            _cells(t.read) == shape[0] * shape[1] for t in plan.tiles)
+
+    if whole_reads(plan):
+        plan = fewer_workers(plan)
     while plan.memory_mb > opts.memory_mb and size > MIN_TILE:
         size = max(MIN_TILE, size // 2)
         cache.clear()  # hold two models at most while shrinking (see PLANNED_MODELS)
         plan = planned(plan.method, size)
         plan = dataclasses.replace(plan, note=plan.note + (
             f"; tiles of {size} cells to stay within --memory-limit {opts.memory_mb:g} MB"))
+        if whole_reads(plan):
+            plan = fewer_workers(plan)
     while plan.memory_mb > opts.memory_mb and plan.workers > 1:
         plan = plan.with_workers(plan.workers - 1)
         plan = dataclasses.replace(plan, note=plan.note + (
@@ -373,14 +392,14 @@ def tile_bytes(plan: Plan, tile) -> float:
     float32 copy of the core (``12 C``; the sky keeps horizons only).
 
     A plan that ``held`` (sun hours) holds the window, that many float64 arrays of the
-    core, and ``inner`` horizon traces at once (each on one thread: the sweep's work,
-    ``32 R``, or the bounded trace's, whichever is the larger, as sun hours takes both,
-    and its float64 result).
+    core, and ``inner`` horizon traces at once (each on one thread: the sweep's work, its
+    oriented copy and far field, ``16 R``, or the bounded trace's, whichever is the
+    larger, as sun hours takes both, and its float64 result).
     """
     read = _cells(tile.read)
     core = _cells(tile.core)
     if plan.held:
-        trace = max(8.0 * read * 4, read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0)) + 8.0 * core
+        trace = max(8.0 * read * 2, read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0)) + 8.0 * core
         return 8.0 * read + 8.0 * core * plan.held + trace * max(1, plan.inner)
     naz = max(1, len(plan.azimuths))
     b = 8.0 * read + core * (8.0 * naz + 12.0 + 12.0 * (plan.intensities - 1))

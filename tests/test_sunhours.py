@@ -928,3 +928,29 @@ def test_traces_ahead_on_the_tiles_threads_are_the_same_bits(monkeypatch, spy_tr
     assert where and all(name.startswith("demshade_trace") and inner == 1
                          for name, inner in where)
     assert_bits(got, want)
+
+
+def test_tiles_over_the_whole_raster_drop_workers_before_shrinking():
+    """A low sun's halo covers the raster: every tile reads all of it, so smaller tiles
+    only read (and sweep) it more often. Over the memory limit, the plan keeps its tiles
+    and drops a worker (one trace in flight instead of two) before it shrinks them."""
+    from demshade.dataarray import Stats
+    from demshade.planning import cellsizes_from_arg
+    from demshade.sunhours import _builder, shading_options
+
+    zm = rough_terrain(600, 600, seed=2, relief=1500.0) + 300.0
+    path = SunPath.over(*RUGGED_PLACE, dates_of("2026-12-21"), "20min")
+    cells = cellsizes_from_arg((30.0, 30.0), zm.shape[0])
+
+    def plan_at(limit):
+        shading = shading_options(sun_diameter=0.533, rays=10, maxsearch=None,
+                                  quality="default", method=None, zscale=1.0, curvature=None,
+                                  tile_size=None, workers=2, memory_limit=limit,
+                                  directions=48)
+        return _builder(path, shading, False, 48, None)(zm.shape, cells, Stats(zm))[0]
+
+    free = plan_at(None)
+    assert len(free.tiles) == 1 and free.workers == 2 and free.inner == 2
+    tight = plan_at(free.memory_mb - 1.0)
+    assert tight.memory_mb <= free.memory_mb - 1.0
+    assert (tight.tile_size, len(tight.tiles), tight.workers) == (free.tile_size, 1, 1)
