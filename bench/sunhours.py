@@ -22,6 +22,7 @@ Everything runs on one thread (demshade ``workers=1``, r.sun ``nprocs=1``), on t
     python bench/sunhours.py --no-grass -o /tmp/sunhours.md
     python bench/sunhours.py --mosaic 2000         # + a day on exploradores mirrored to 2000^2
     python bench/sunhours.py --only-ranges --range-dems /tmp/w/rug1000.tif -o /tmp/r.md
+    python bench/sunhours.py --cost 1000,2000       # a day against shade runs and r.sun
 
 Date ranges (``--ranges 1,7,30`` days from ``--range-start``, on ``--range-dems``): CPU
 seconds of one ``sunhours --date .. --to ..`` run (each direction traced once for all
@@ -191,8 +192,18 @@ def main():
     ap.add_argument("--range-dems", default="exploradores_aster_dem.tif",
                     help="DEMs (names in ../shared/data, or paths) for the ranges")
     ap.add_argument("--only-ranges", action="store_true", help="time the date ranges only")
+    ap.add_argument("--cost", default="",
+                    help="sizes n (e.g. 1000,2000): the cost table only, on exploradores "
+                         "mirrored to n x n: a day against single-sun shade runs, in the "
+                         "process and whole process, and against r.sun")
+    ap.add_argument("--cost-grass", default="1000",
+                    help="sizes of --cost that r.sun also runs on (one thread; slow)")
+    ap.add_argument("--reps", type=int, default=3, help="repeats of each --cost timing")
     ap.add_argument("-o", "--output", default=str(HERE / "results" / "sunhours.md"))
     args = ap.parse_args()
+    if args.cost:
+        cost_table(args)
+        return
     ranges = range_runs(args) if args.ranges else []
     if args.only_ranges:
         write_ranges(args.output, ranges, os.getloadavg()[0])
@@ -277,6 +288,86 @@ def main():
     if ranges:
         with open(args.output, "a") as f:
             f.write("\n" + "\n".join(range_lines(ranges)) + "\n")
+
+
+def best_of(reps, fn, *a, **kw):
+    """The fewest wall seconds (and that run's CPU seconds) of ``reps`` calls."""
+    best = None
+    for _ in range(reps):
+        t, c = time.perf_counter(), time.process_time()
+        fn(*a, **kw)
+        w, cpu = time.perf_counter() - t, time.process_time() - c
+        if best is None or w < best[0]:
+            best = (w, cpu)
+    return best
+
+
+def cli_seconds(reps, *argv):
+    """The fewest wall seconds of ``reps`` whole ``demshade`` processes."""
+    return min(timed(subprocess.run, [sys.executable, "-m", "demshade", *argv, "-q"],
+                     check=True)[1] for _ in range(reps))
+
+
+def cost_table(args):
+    """A day (21 December, the default path) against single-sun shade runs (315 / 30) on
+    exploradores mirrored to n x n: in the process (warm; 1 and 2 workers) and whole
+    process (the CLI, default workers), best of ``--reps``; r.sun (one thread) on the
+    ``--cost-grass`` sizes."""
+    from speed import mosaic_dem
+
+    grass = shutil.which("grass") is not None
+    rows = []
+    for n in (int(x) for x in args.cost.split(",")):
+        with tempfile.TemporaryDirectory() as work:
+            with rasterio.open(SHARED / "exploradores_aster_dem.tif") as ds:
+                prof = ds.profile
+            prof.update(width=n, height=n, dtype="float32", nodata=None, count=1,
+                        tiled=True, blockxsize=256, blockysize=256)
+            path = os.path.join(work, "mosaic.tif")
+            with rasterio.open(path, "w", **prof) as out:
+                out.write(mosaic_dem("exploradores_aster_dem.tif", n), 1)
+            day, sh = os.path.join(work, "day.tif"), os.path.join(work, "sh.tif")
+            row = {"n": n}
+            for w in (1, 2):
+                sun_hours_file(path, day, date="2026-12-21", workers=w, overwrite=True)
+                row[f"day{w}"] = best_of(args.reps, sun_hours_file, path, day,
+                                         date="2026-12-21", workers=w, overwrite=True)
+                row[f"shade{w}"] = best_of(args.reps, demshade.shade_file, path, sh,
+                                           azimuth=315, altitude=30, workers=w,
+                                           overwrite=True)
+            row["cli_day"] = cli_seconds(args.reps, "sunhours", path, "-o", day, "--date",
+                                         "2026-12-21", "--overwrite")
+            row["cli_shade"] = cli_seconds(args.reps, "shade", path, "-o", sh, "--azimuth",
+                                           "315", "--altitude", "30", "--overwrite")
+            if grass and str(n) in args.cost_grass.split(","):
+                row["r.sun"] = grass_runs(path, "2026-12-21", work, only_sun=True)["r.sun"]
+            rows.append(row)
+            print(row, flush=True)
+    lines = ["# Sun hours: what a day costs (bench/sunhours.py --cost)", "",
+             "exploradores_aster_dem mirrored to n x n (30 m UTM cells, 3.6 km of relief), "
+             "21 December (about 46.7 S), the default path (48 directions, 10-minute "
+             "steps, 10 rays). In the process: warm, file to file, best of "
+             f"{args.reps} (wall s; CPU s in brackets). Whole process: `demshade sunhours` "
+             "and `demshade shade --azimuth 315 --altitude 30`, default workers (2 cores). "
+             "r.sun: GRASS day mode, step=0.1666, insol_time, nprocs=1, with its own "
+             f"shadowing. Load average at the end: {os.getloadavg()[0]:.1f}.", "",
+             "| n | day, 1 worker | shade, 1 worker | shade runs | day, 2 workers | "
+             "shade, 2 workers | shade runs | whole process: day / shade | shade runs | "
+             "r.sun s (1 thread) | r.sun / day (1 worker) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        rs = r.get("r.sun")
+        peer = "| |" if rs is None else f"| {rs:.1f} | {rs / r['day1'][0]:.1f}x |"
+        lines.append(
+            f"| {r['n']}^2 | {r['day1'][0]:.2f} ({r['day1'][1]:.2f}) | "
+            f"{r['shade1'][0]:.3f} | {r['day1'][0] / r['shade1'][0]:.1f} | "
+            f"{r['day2'][0]:.2f} ({r['day2'][1]:.2f}) | {r['shade2'][0]:.3f} | "
+            f"{r['day2'][0] / r['shade2'][0]:.1f} | {r['cli_day']:.2f} / {r['cli_shade']:.2f} | "
+            f"{r['cli_day'] / r['cli_shade']:.1f} {peer}")
+    out = pathlib.Path(args.output if args.output != str(HERE / "results" / "sunhours.md")
+                       else HERE / "results" / "sunhours_cost.md")
+    out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def cpu_timed(fn, *a, **kw):
