@@ -493,6 +493,8 @@ class Tracer:
             checkpoint()  # a cancelled run stops between kernel calls
             job = self._running.pop(key, None)
             if job is None:
+                if key in self._order:
+                    self._order.remove(key)  # (taken before its turn: never traced twice)
                 h = self._trace(key)
             else:
                 h = job.result()

@@ -954,3 +954,47 @@ def test_tiles_over_the_whole_raster_drop_workers_before_shrinking():
     tight = plan_at(free.memory_mb - 1.0)
     assert tight.memory_mb <= free.memory_mb - 1.0
     assert (tight.tile_size, len(tight.tiles), tight.workers) == (free.tile_size, 1, 1)
+
+
+def test_tracer_traces_each_key_once_whatever_the_order_of_takes():
+    """Tracer.ahead runs traces on its threads in the order named; a key taken before its
+    turn is traced there and then, and never again; a key used twice is kept for its
+    second take, then dropped; an error in a trace reaches the take."""
+    import threading
+
+    from demshade.sunhours import Tracer
+
+    calls = []
+    lock = threading.Lock()
+
+    class Model:
+        azimuths = (0.0,)
+
+        def __init__(self, name):
+            self.name = name
+
+        def with_inner(self, n):
+            return self
+
+        def horizon(self, z, tile, az, ceil, pyramid, far):
+            with lock:
+                calls.append(self.name)
+            if self.name == "bad":
+                raise ValueError("no trace")
+            return np.full(1, len(self.name), dtype=np.float64)
+
+    class Tile:
+        core_in_read = (0, 1, 0, 1)
+
+    traces = {k: (Model(k), math.inf) for k in ("a", "bb", "ccc", "bad")}
+    tracer = Tracer(None, Tile(), traces, [], None, ["a", "bb", "bb", "ccc", "bad"], threads=2)
+    tracer.ahead(["a", "bb", "ccc"])
+    assert tracer.take("ccc")[0] == 3  # before its turn
+    assert tracer.take("a")[0] == 1 and tracer.take("bb")[0] == 2
+    assert "bb" in tracer.kept  # a second use is to come
+    assert tracer.take("bb")[0] == 2 and "bb" not in tracer.kept
+    with pytest.raises(ValueError, match="no trace"):
+        tracer.ahead(["bad"])
+        tracer.take("bad")
+    tracer.close()
+    assert sorted(calls) == ["a", "bad", "bb", "ccc"]
