@@ -444,8 +444,9 @@ class _FramePass:
             self.cells = cell_sizes(grid_dem.grid)
             self.shape = grid_dem.grid.shape
             self.stats, self.has_nan = dem_stats(grid_dem, opts.zscale, dem)
-            self.plan, compute = sh._builder(path, shading, False, directions, None)(
-                self.shape, self.cells, self.stats)
+            # (each tile holds every direction's horizons at once: not streamed)
+            self.plan, compute = sh._builder(path, shading, False, directions, None,
+                                             streams=False)(self.shape, self.cells, self.stats)
         self.compute = compute
         steps = compute.days[0][1]
         self.lit = dict(zip(self.lit, (ls for ls, _ in steps), strict=True))

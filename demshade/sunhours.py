@@ -949,8 +949,11 @@ def shading_options(sun_diameter, rays, maxsearch, quality, method, zscale, curv
     return shading
 
 
-def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
-    """``build(shape, cells, stats) -> (plan, SunHours)``.
+def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress, streams=True):
+    """``build(shape, cells, stats) -> (plan, SunHours)``. ``streams``: the caller counts
+    through :meth:`SunHours.hours` (its days' directions streamed); False for one that
+    holds every direction's horizons of a tile at once (``animate --date``'s frames,
+    :meth:`SunHours.horizons`): the plan counts what each holds.
 
     The tiles come from one plan whose lights are the path's lowest sun toward each
     direction used (interpolated) or toward the four cardinal directions (exact): its
@@ -977,7 +980,8 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress):
             else tuple(360.0 * k / n for k in used)
         opts = resolve_options(lights=[(a, low) for a in toward], **shading)
         if not exact:
-            opts = dataclasses.replace(opts, held=held_arrays(len(toward), rays is not None,
+            opts = dataclasses.replace(opts, held=held_arrays(len(toward),
+                                                              rays is not None and streams,
                                                               path.dni is not None))
         plan = plan_sized(shape, cells, opts, stats)
         if sweepable and shading["tile_size"] is None and plan.method == "exact" and any(

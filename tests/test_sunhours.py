@@ -879,8 +879,8 @@ def test_streamed_counts_are_the_whole_days_bits(monkeypatch, slots, dates, plac
 def test_sun_hours_memory_does_not_grow_with_the_directions():
     """The streamed count holds a few angle arrays whatever the number of directions: the
     plan's estimate of a tile is the same for 48 and 96 directions (the analytic disc, which holds
-    every direction's horizons, grows with them); only the per-azimuth geometry over the
-    rows does."""
+    every direction's horizons, grows with them, as does a caller that holds them all:
+    ``animate --date``); only the per-azimuth geometry over the rows does."""
     from demshade.dataarray import Stats
     from demshade.planning import cellsizes_from_arg, tile_bytes
     from demshade.sunhours import _builder, shading_options
@@ -888,17 +888,19 @@ def test_sun_hours_memory_does_not_grow_with_the_directions():
     zm = rugged_with_holes()
     path = SunPath.over(*RUGGED_PLACE, dates_of("2026-12-21"), "10min")
     mb = {}
-    for rays in (10, None):
+    for rays, streams in ((10, True), (None, True), (10, False)):
         for n in (48, 96):
             shading = shading_options(sun_diameter=0.533, rays=rays, maxsearch=None,
                                       quality="default", method=None, zscale=1.0,
                                       curvature=None, tile_size=64, workers=1,
                                       memory_limit=None, directions=n)
-            plan, _ = _builder(path, shading, False, n, None)(
+            plan, _ = _builder(path, shading, False, n, None, streams)(
                 zm.shape, cellsizes_from_arg((30.0, 30.0), zm.shape[0]), Stats(zm))
-            mb[rays, n] = max(tile_bytes(plan, t) for t in plan.tiles)
-    assert mb[10, 48] == mb[10, 96]
-    assert mb[None, 96] > mb[None, 48] > mb[10, 48]
+            mb[rays, streams, n] = max(tile_bytes(plan, t) for t in plan.tiles)
+    assert mb[10, True, 48] == mb[10, True, 96]
+    assert mb[None, True, 96] > mb[None, True, 48] > mb[10, True, 48]
+    # animate --date's frames hold every direction's horizons of a tile: counted so
+    assert mb[10, False, 96] > mb[10, False, 48] > mb[10, True, 48]
 
 
 def test_traces_ahead_on_the_tiles_threads_are_the_same_bits(monkeypatch, spy_traces):
