@@ -70,6 +70,7 @@ BOUNDED_MIN_CELLS = 1 << 18
 #: for :data:`BOUNDED_MIN_CELLS`. Set around the passes (the run's threads copy it).
 RUN_TRACES: contextvars.ContextVar = contextvars.ContextVar("demshade_run_traces", default=0)
 _EVERY = np.zeros((0, 0), dtype=np.bool_)  # ``need`` for "every cell"
+_PYRAMID_LOCK = threading.Lock()  # one block pyramid per tile, however many threads trace it
 #: Widest column margin (each side) that the lit proof takes for paths that bend away from
 #: their sweep line (grids whose cell size changes with the row).
 MAX_WIDE = 4
@@ -525,7 +526,9 @@ class HorizonModel:
         pyr = _NO_PYRAMID
         if pyramid is not None and self.uniform:
             if not pyramid:
-                pyramid.append(max_pyramid(z))
+                with _PYRAMID_LOCK:  # (a tile's traces may run on several threads)
+                    if not pyramid:
+                        pyramid.append(max_pyramid(z))
             pyr = pyramid[0]
 
         check = checker()  # helper threads do not see the run's context

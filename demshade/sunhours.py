@@ -1049,13 +1049,13 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress, stream
         if exact:
             passes = [({}, list(range(len(work))))]
         else:
-            # the traces held at once: the plan's one horizon per direction, and more
-            # within --memory-limit (one day at a time always runs, as a day alone does)
+            # the traces a pass keeps for its later days, within --memory-limit (one day at
+            # a time always runs, as a day alone does)
             core = max((t.core[1] - t.core[0]) * (t.core[3] - t.core[2]) for t in plan.tiles)
             conc = max(1, min(plan.workers, len(plan.tiles)))
             spare = (opts.memory_mb - plan.memory_mb - tables) * 2 ** 20
             # tiles that read the same window (a low sun's halo over the whole raster) share
-            # the sweep's far fields: half the spare memory keeps them, half more traces
+            # the sweep's far fields
             reads = collections.Counter(tuple(t.read) for t in plan.tiles)
             shared_reads = {r for r, c in reads.items() if c > 1}
             swept = {key for u in uses for key, (h, _, _) in u.items() if h.kind == "sweep"}
@@ -1066,9 +1066,11 @@ def _builder(path: SunPath, shading: dict, exact: bool, n: int, progress, stream
                                         for r in shared_reads)
                 far = FarFields(min(need, max(0.0, spare)), shared_reads)
                 spare -= far.budget
-            room = spare / (8.0 * core * conc)
+            # the traces a pass keeps for its later days (the plan counts only the day
+            # being counted: its directions stream) come out of the spare memory
+            room = max(0.0, spare) / (8.0 * core * conc)
             passes = [(shared_traces(uses, group), group)
-                      for group in day_groups(uses, room + len(used))]
+                      for group in day_groups(uses, room)]
         tick = Ticker(len(plan.tiles) * max(1, len(steps)), progress)
         slopes = None if path.dni is None else (cells.dx, cells.dy)
         return plan, SunHours(work, n, tick, build_model, plan.inner, passes, slopes, far)

@@ -1000,3 +1000,28 @@ def test_tracer_traces_each_key_once_whatever_the_order_of_takes():
         tracer.take("bad")
     tracer.close()
     assert sorted(calls) == ["a", "bad", "bb", "ccc"]
+
+
+def test_a_range_keeps_traces_for_later_days_only_in_spare_memory():
+    """The plan counts the day being counted (its directions stream); the traces a pass
+    keeps for its later days must fit in what the limit leaves: with no room the days
+    run one pass each (each traces its own directions), with room in one pass."""
+    from demshade.dataarray import Stats
+    from demshade.planning import cellsizes_from_arg
+    from demshade.sunhours import _builder, shading_options
+
+    zm = rough_terrain(600, 600, seed=2, relief=1500.0) + 300.0
+    path = SunPath.over(*RUGGED_PLACE, dates_of("2026-12-20", "2026-12-22"), "30min")
+    cells = cellsizes_from_arg((30.0, 30.0), zm.shape[0])
+
+    def built(limit):
+        shading = shading_options(sun_diameter=0.533, rays=10, maxsearch=None,
+                                  quality="default", method=None, zscale=1.0, curvature=None,
+                                  tile_size=None, workers=1, memory_limit=limit,
+                                  directions=48)
+        return _builder(path, shading, False, 48, None)(zm.shape, cells, Stats(zm))
+
+    plan, roomy = built(None)
+    assert len(roomy.passes) == 1
+    _, tight = built(plan.memory_mb + 3.0)  # (the geometry, 1 MB, and less than a trace)
+    assert [days for _, days in tight.passes] == [[0], [1], [2]]
