@@ -199,11 +199,13 @@ def main():
     ap.add_argument("--cost-grass", default="1000",
                     help="sizes of --cost that r.sun also runs on (one thread; slow)")
     ap.add_argument("--reps", type=int, default=3, help="repeats of each --cost timing")
-    ap.add_argument("-o", "--output", default=str(HERE / "results" / "sunhours.md"))
+    ap.add_argument("-o", "--output", default=None,
+                    help="default: results/sunhours.md (results/sunhours_cost.md with --cost)")
     args = ap.parse_args()
     if args.cost:
-        cost_table(args)
+        cost_table(args, args.output or str(HERE / "results" / "sunhours_cost.md"))
         return
+    args.output = args.output or str(HERE / "results" / "sunhours.md")
     ranges = range_runs(args) if args.ranges else []
     if args.only_ranges:
         write_ranges(args.output, ranges, os.getloadavg()[0])
@@ -268,17 +270,9 @@ def main():
                                len(diffs), 100.0 * float(np.mean(edge))))
     mosaic = None
     if args.mosaic:
-        from speed import mosaic_dem
         n = args.mosaic
-        z = mosaic_dem("exploradores_aster_dem.tif", n)
         with tempfile.TemporaryDirectory() as work:
-            with rasterio.open(SHARED / "exploradores_aster_dem.tif") as ds:
-                prof = ds.profile
-            prof.update(width=n, height=n, dtype="float32", nodata=None, count=1,
-                        tiled=True, blockxsize=256, blockysize=256)
-            path = os.path.join(work, "mosaic.tif")
-            with rasterio.open(path, "w", **prof) as out:
-                out.write(z, 1)
+            path = write_mosaic(n, work)
             _, t_day = timed(sun_hours_file, path, os.path.join(work, "s.tif"),
                              date="2026-12-21", workers=2)
             _, t_sh = timed(demshade.shade_file, path, os.path.join(work, "sh.tif"),
@@ -288,6 +282,21 @@ def main():
     if ranges:
         with open(args.output, "a") as f:
             f.write("\n" + "\n".join(range_lines(ranges)) + "\n")
+
+
+def write_mosaic(n, work):
+    """exploradores mirrored to ``n x n`` (bench/speed.py's mosaic) as a float32 GeoTIFF of
+    256^2 tiles on its grid, in ``work``; returns its path."""
+    from speed import mosaic_dem
+
+    with rasterio.open(SHARED / "exploradores_aster_dem.tif") as ds:
+        prof = ds.profile
+    prof.update(width=n, height=n, dtype="float32", nodata=None, count=1,
+                tiled=True, blockxsize=256, blockysize=256)
+    path = os.path.join(work, "mosaic.tif")
+    with rasterio.open(path, "w", **prof) as out:
+        out.write(mosaic_dem("exploradores_aster_dem.tif", n), 1)
+    return path
 
 
 def best_of(reps, fn, *a, **kw):
@@ -308,24 +317,16 @@ def cli_seconds(reps, *argv):
                      check=True)[1] for _ in range(reps))
 
 
-def cost_table(args):
+def cost_table(args, output):
     """A day (21 December, the default path) against single-sun shade runs (315 / 30) on
     exploradores mirrored to n x n: in the process (warm; 1 and 2 workers) and whole
     process (the CLI, default workers), best of ``--reps``; r.sun (one thread) on the
     ``--cost-grass`` sizes."""
-    from speed import mosaic_dem
-
     grass = shutil.which("grass") is not None
     rows = []
     for n in (int(x) for x in args.cost.split(",")):
         with tempfile.TemporaryDirectory() as work:
-            with rasterio.open(SHARED / "exploradores_aster_dem.tif") as ds:
-                prof = ds.profile
-            prof.update(width=n, height=n, dtype="float32", nodata=None, count=1,
-                        tiled=True, blockxsize=256, blockysize=256)
-            path = os.path.join(work, "mosaic.tif")
-            with rasterio.open(path, "w", **prof) as out:
-                out.write(mosaic_dem("exploradores_aster_dem.tif", n), 1)
+            path = write_mosaic(n, work)
             day, sh = os.path.join(work, "day.tif"), os.path.join(work, "sh.tif")
             row = {"n": n}
             for w in (1, 2):
@@ -364,8 +365,7 @@ def cost_table(args):
             f"{r['day2'][0]:.2f} ({r['day2'][1]:.2f}) | {r['shade2'][0]:.3f} | "
             f"{r['day2'][0] / r['shade2'][0]:.1f} | {r['cli_day']:.2f} / {r['cli_shade']:.2f} | "
             f"{r['cli_day'] / r['cli_shade']:.1f} {peer}")
-    out = pathlib.Path(args.output if args.output != str(HERE / "results" / "sunhours.md")
-                       else HERE / "results" / "sunhours_cost.md")
+    out = pathlib.Path(output)
     out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
