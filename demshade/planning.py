@@ -309,10 +309,7 @@ def plan_sized(shape, cells: CellSizes, opts: Options,
             f"; tiles of {size} cells to stay within --memory-limit {opts.memory_mb:g} MB"))
         if whole_reads(plan):
             plan = fewer_workers(plan)
-    while plan.memory_mb > opts.memory_mb and plan.workers > 1:
-        plan = plan.with_workers(plan.workers - 1)
-        plan = dataclasses.replace(plan, note=plan.note + (
-            f"; {plan.workers} workers to stay within --memory-limit {opts.memory_mb:g} MB"))
+    plan = fewer_workers(plan)
     peak = plan.memory_mb
     if peak > opts.memory_mb:
         lights = plan.intensities

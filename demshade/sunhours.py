@@ -586,14 +586,16 @@ class SunHours:
                 for _ in steps:
                     self.tick()
                 continue
-            shared = None
-            if directions is not None:
-                tangents = {k: tracer.take(key) for k, (key, _, _) in directions.items()}
-                shared = Interpolated(tangents, self.n,
-                                      {k: f for k, (_, f, _) in directions.items()},
-                                      {k: c for k, (_, _, c) in directions.items()},
-                                      buffers)
+            shared = None if directions is None else \
+                self._interpolated(tracer, directions, buffers)
             self._per_step(z, tile, shared, steps, normals, acc)
+
+    def _interpolated(self, tracer: Tracer, directions: dict, buffers: list) -> Interpolated:
+        """A day's :class:`Interpolated` horizons: ``directions`` ``{k: (trace key, floor,
+        ceiling)}``, their traces taken from ``tracer``."""
+        tangents = {k: tracer.take(key) for k, (key, _, _) in directions.items()}
+        return Interpolated(tangents, self.n, {k: f for k, (_, f, _) in directions.items()},
+                            {k: c for k, (_, _, c) in directions.items()}, buffers)
 
     @staticmethod
     def counted(steps: list) -> bool:
@@ -718,47 +720,26 @@ class SunHours:
 
     def horizons(self, z, tile, traces: dict, days: list, pyramid: list, only=None):
         """``(d, Interpolated or None)`` for each day ``d`` of ``days`` in turn (None: the
-        exact path, whose steps carry their own horizons). Each of ``traces`` is traced
-        over the tile when the first day needs it and dropped after the last; ``only``
-        (a set of directions) limits each day to those directions."""
-        last = {}
-        for i, d in enumerate(days):
-            directions = self.days[d][0] or {}
-            for k, (key, *_) in directions.items():
-                if only is None or k in only:
-                    last[key] = i
-        traced = {}
+        exact path, whose steps carry their own horizons), every direction of a day held
+        at once. Each of ``traces`` is traced over the tile when the first day needs it
+        and dropped after the last (:class:`Tracer`); ``only`` (a set of directions) limits
+        each day to those directions."""
+        chosen = [{k: v for k, v in (self.days[d][0] or {}).items() if only is None or k in only}
+                  for d in days]
+        tracer = Tracer(z, tile, traces, pyramid, self.far,
+                        [key for ds in chosen for key, _, _ in ds.values()])
         r0, r1, c0, c1 = tile.core_in_read
-        widest = max((sum(only is None or k in only for k in self.days[d][0] or ())
-                      for d in days), default=0)
+        widest = max((len(ds) for ds in chosen), default=0)
         buffers = [np.empty((widest, r1 - r0, c1 - c0))]  # the days' angles, day after day
-        for i, d in enumerate(days):
-            directions = self.days[d][0]
-            if directions is None:
+        for d, ds in zip(days, chosen, strict=True):
+            if self.days[d][0] is None:
                 yield d, None
                 continue
-            tangents, floors, ceilings = {}, {}, {}
-            for k, (key, floor, ceiling) in directions.items():
-                if only is not None and k not in only:
-                    continue
-                if key not in traced:
-                    checkpoint()  # a cancelled run stops between kernel calls
-                    h, ceil = traces[key]
-                    traced[key] = h.horizon(z, tile, h.azimuths[0], ceil, pyramid, self.far)
-                tangents[k] = traced[key]
-                floors[k] = floor
-                ceilings[k] = ceiling
-            yield d, Interpolated(tangents, self.n, floors, ceilings, buffers)
-            for key in [key for key, j in last.items() if j == i]:
-                del traced[key]
+            yield d, self._interpolated(tracer, ds, buffers)
 
     def _counted_rows(self, shared: Interpolated, steps: list) -> np.ndarray:
         """:meth:`_counted` over the tile, in bands of rows on ``inner`` threads (the
         kernel releases the GIL)."""
-        rows = shared.stack.shape[1]
-        n = self.inner
-        if n < 2 or rows < 2 * n:
-            return self._counted(shared, steps)
         return self._in_bands(count_sun_rays, shared, count_arrays(shared, steps))
 
     def _irradiated_rows(self, shared: Interpolated, steps: list,
@@ -771,23 +752,10 @@ class SunHours:
                               irradiance_arrays(shared, steps, normals))
 
     def _in_bands(self, kernel, shared: Interpolated, args: tuple) -> np.ndarray:
-        """``kernel(angles, *args, r0, r1, out)`` over the tile's rows, in bands of rows on
-        ``inner`` threads."""
-        rows = shared.stack.shape[1]
-        n = self.inner
+        """``kernel(angles, *args, r0, r1, out)`` over the tile's rows into a new ``out``
+        (:meth:`_into_bands`)."""
         out = np.empty(shared.stack.shape[1:])
-        if n < 2 or rows < 2 * n:
-            kernel(shared.stack, *args, 0, rows, out)
-            return out
-        cuts = [rows * k // n for k in range(n + 1)]
-        check = checker()  # helper threads do not see the run's context
-
-        def band(a, b):
-            check()
-            kernel(shared.stack, *args, a, b, out)
-
-        with ThreadPoolExecutor(n) as pool:
-            list(pool.map(band, cuts[:-1], cuts[1:]))
+        self._into_bands(kernel, shared.stack, args, out)
         return out
 
     def _counted(self, shared: Interpolated, steps: list) -> np.ndarray:

@@ -516,9 +516,9 @@ def test_ray_count_kernel_equals_the_oracle_on_real_horizons(tmp_path, monkeypat
 RUGGED_PLACE = (-73.5, -46.6)
 
 
-def run_builder(zm, path, n=48, rays=10, **kw):
-    """Sun hours over ``zm`` (metres, 30 m cells) for ``path`` through sun hours' own
-    builder, tile by tile: the float64 sum before the float32 cast, and the compute."""
+def built(zm, path, n=48, rays=10, streams=True, **kw):
+    """Sun hours' own builder over ``zm`` (metres, 30 m cells) for ``path``: ``(plan,
+    SunHours)``; ``kw`` as ``sun_hours`` takes them (default one worker)."""
     from demshade.dataarray import Stats
     from demshade.planning import cellsizes_from_arg
     from demshade.sunhours import _builder, shading_options
@@ -528,8 +528,14 @@ def run_builder(zm, path, n=48, rays=10, **kw):
                 memory_limit=None)
     opts.update(kw)
     shading = shading_options(**opts, directions=n)
-    plan, compute = _builder(path, shading, False, n, None)(
+    return _builder(path, shading, False, n, None, streams)(
         zm.shape, cellsizes_from_arg((30.0, 30.0), zm.shape[0]), Stats(zm))
+
+
+def run_builder(zm, path, n=48, rays=10, **kw):
+    """Sun hours over ``zm`` (metres, 30 m cells) for ``path`` through sun hours' own
+    builder, tile by tile: the float64 sum before the float32 cast, and the compute."""
+    plan, compute = built(zm, path, n, rays, **kw)
     out = np.full(zm.shape, np.nan)
     for tile in plan.tiles:
         a, b, c, d = tile.read
@@ -881,21 +887,14 @@ def test_sun_hours_memory_does_not_grow_with_the_directions():
     plan's estimate of a tile is the same for 48 and 96 directions (the analytic disc, which holds
     every direction's horizons, grows with them, as does a caller that holds them all:
     ``animate --date``); only the per-azimuth geometry over the rows does."""
-    from demshade.dataarray import Stats
-    from demshade.planning import cellsizes_from_arg, tile_bytes
-    from demshade.sunhours import _builder, shading_options
+    from demshade.planning import tile_bytes
 
     zm = rugged_with_holes()
     path = SunPath.over(*RUGGED_PLACE, dates_of("2026-12-21"), "10min")
     mb = {}
     for rays, streams in ((10, True), (None, True), (10, False)):
         for n in (48, 96):
-            shading = shading_options(sun_diameter=0.533, rays=rays, maxsearch=None,
-                                      quality="default", method=None, zscale=1.0,
-                                      curvature=None, tile_size=64, workers=1,
-                                      memory_limit=None, directions=n)
-            plan, _ = _builder(path, shading, False, n, None, streams)(
-                zm.shape, cellsizes_from_arg((30.0, 30.0), zm.shape[0]), Stats(zm))
+            plan, _ = built(zm, path, n, rays, streams, tile_size=64)
             mb[rays, streams, n] = max(tile_bytes(plan, t) for t in plan.tiles)
     assert mb[10, True, 48] == mb[10, True, 96]
     assert mb[None, True, 96] > mb[None, True, 48] > mb[10, True, 48]
@@ -936,20 +935,11 @@ def test_tiles_over_the_whole_raster_drop_workers_before_shrinking():
     """A low sun's halo covers the raster: every tile reads all of it, so smaller tiles
     only read (and sweep) it more often. Over the memory limit, the plan keeps its tiles
     and drops a worker (one trace in flight instead of two) before it shrinks them."""
-    from demshade.dataarray import Stats
-    from demshade.planning import cellsizes_from_arg
-    from demshade.sunhours import _builder, shading_options
-
     zm = rough_terrain(600, 600, seed=2, relief=1500.0) + 300.0
     path = SunPath.over(*RUGGED_PLACE, dates_of("2026-12-21"), "20min")
-    cells = cellsizes_from_arg((30.0, 30.0), zm.shape[0])
 
     def plan_at(limit):
-        shading = shading_options(sun_diameter=0.533, rays=10, maxsearch=None,
-                                  quality="default", method=None, zscale=1.0, curvature=None,
-                                  tile_size=None, workers=2, memory_limit=limit,
-                                  directions=48)
-        return _builder(path, shading, False, 48, None)(zm.shape, cells, Stats(zm))[0]
+        return built(zm, path, workers=2, memory_limit=limit)[0]
 
     free = plan_at(None)
     assert len(free.tiles) == 1 and free.workers == 2 and free.inner == 2
@@ -1006,22 +996,10 @@ def test_a_range_keeps_traces_for_later_days_only_in_spare_memory():
     """The plan counts the day being counted (its directions stream); the traces a pass
     keeps for its later days must fit in what the limit leaves: with no room the days
     run one pass each (each traces its own directions), with room in one pass."""
-    from demshade.dataarray import Stats
-    from demshade.planning import cellsizes_from_arg
-    from demshade.sunhours import _builder, shading_options
-
     zm = rough_terrain(600, 600, seed=2, relief=1500.0) + 300.0
     path = SunPath.over(*RUGGED_PLACE, dates_of("2026-12-20", "2026-12-22"), "30min")
-    cells = cellsizes_from_arg((30.0, 30.0), zm.shape[0])
-
-    def built(limit):
-        shading = shading_options(sun_diameter=0.533, rays=10, maxsearch=None,
-                                  quality="default", method=None, zscale=1.0, curvature=None,
-                                  tile_size=None, workers=1, memory_limit=limit,
-                                  directions=48)
-        return _builder(path, shading, False, 48, None)(zm.shape, cells, Stats(zm))
-
-    plan, roomy = built(None)
+    plan, roomy = built(zm, path)
     assert len(roomy.passes) == 1
-    _, tight = built(plan.memory_mb + 3.0)  # (the geometry, 1 MB, and less than a trace)
+    # (room for the geometry, 1 MB, and less than a trace)
+    _, tight = built(zm, path, memory_limit=plan.memory_mb + 3.0)
     assert [days for _, days in tight.passes] == [[0], [1], [2]]
