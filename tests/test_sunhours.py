@@ -1003,3 +1003,22 @@ def test_a_range_keeps_traces_for_later_days_only_in_spare_memory():
     # (room for the geometry, 1 MB, and less than a trace)
     _, tight = built(zm, path, memory_limit=plan.memory_mb + 3.0)
     assert [days for _, days in tight.passes] == [[0], [1], [2]]
+
+
+def test_cli_sunhours_grows_its_tiles_unless_a_tile_size_is_given(tmp_path, runner):
+    """The CLI's --tile-size defaults to none: a low winter sun's halo covers the raster,
+    and sun hours plan one tile over it (every tile would read the whole raster), as the
+    library does; an explicit --tile-size is kept."""
+    z = rough_terrain(600, 600, seed=4, relief=1500.0).astype("float32") + 300
+    dem = write_tif(tmp_path / "dem.tif", z)  # UTM 12N, about 45 N
+    docs = {}
+    for extra in ([], ["--tile-size", "512"]):
+        out = tmp_path / f"sun{len(extra)}.tif"
+        r = runner.invoke(cli, ["sunhours", dem, "-o", str(out), "--date", "2026-12-21",
+                                "--every", "30min", "--json", "-q", *extra])
+        assert r.exit_code == 0, r.output
+        docs[len(extra)] = json.loads(r.stdout.strip().splitlines()[-1])
+    assert docs[0]["tiles"] == 1 and docs[0]["tile_size"] > 512
+    assert docs[2]["tiles"] == 4 and docs[2]["tile_size"] == 512
+    with rasterio.open(tmp_path / "sun0.tif") as a, rasterio.open(tmp_path / "sun2.tif") as b:
+        np.testing.assert_array_equal(a.read(), b.read())  # tiled = untiled
