@@ -296,8 +296,7 @@ def plan_sized(shape, cells: CellSizes, opts: Options,
     def whole_reads(plan: Plan) -> bool:
         # every tile reads the whole raster (a low sun's halo): smaller tiles would only
         # read it more often, so fewer workers come first at each tile size
-        return plan.memory_mb > opts.memory_mb and all(
-            _cells(t.read) == shape[0] * shape[1] for t in plan.tiles)
+        return all(_cells(t.read) == shape[0] * shape[1] for t in plan.tiles)
 
     if whole_reads(plan):
         plan = fewer_workers(plan)
@@ -374,6 +373,12 @@ def check_tables(shape: tuple, opts: Options) -> None:
                      "raise --memory-limit")
 
 
+#: Bytes per read-window cell of the bounded exact trace's work: the oriented copy and the
+#: corner maxima of :func:`~demshade.kernels.sweep.sweep_lit_levels`, its levels and a
+#: mask, the pyramid (:func:`tile_bytes`).
+BOUNDED_BYTES = 8.0 + 8.0 + 2.0 + 8.0 / 3.0
+
+
 def tile_bytes(plan: Plan, tile) -> float:
     """Estimated peak bytes while one tile is shaded (its arrays, not the base).
 
@@ -396,7 +401,7 @@ def tile_bytes(plan: Plan, tile) -> float:
     read = _cells(tile.read)
     core = _cells(tile.core)
     if plan.held:
-        trace = max(8.0 * read * 2, read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0)) + 8.0 * core
+        trace = max(8.0 * read * 2, read * BOUNDED_BYTES) + 8.0 * core
         return 8.0 * read + 8.0 * core * plan.held + trace * max(1, plan.inner)
     naz = max(1, len(plan.azimuths))
     b = 8.0 * read + core * (8.0 * naz + 12.0 + 12.0 * (plan.intensities - 1))
@@ -405,7 +410,7 @@ def tile_bytes(plan: Plan, tile) -> float:
     elif plan.method == "exact" and plan.bounded:
         # the oriented copy and corner maxima of sweep_lit_levels, its levels and a mask,
         # the pyramid
-        b += read * (8.0 + 8.0 + 2.0 + 8.0 / 3.0)
+        b += read * BOUNDED_BYTES
     return b
 
 
